@@ -15,9 +15,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 
+from fxdelay.backtest.compare import YearComparison, compare_year, sweep_intervals
 from fxdelay.backtest.engine import BacktestResult, run_backtest
 from fxdelay.backtest.policies import reference_actions
+from fxdelay.backtest.uncertainty import BootstrapConfig
 from fxdelay.common.errors import ConfigError, ModelError
 from fxdelay.common.paths import reports_dir
 from fxdelay.learning.dida import DIDAConfig
@@ -43,6 +46,10 @@ class RunConfig:
     validation_year: int = 2018
     seeds: tuple[int, ...] = (0, 1)
     sweep_iterations: int = 5  # DIDA iterations for the extra delays of a latency sweep
+    # Decomposition (b): an imitator trained by the same DIDA procedure at 0 s, replayed
+    # naively under the delay. One more full DIDA run per seed.
+    decompose: bool = True
+    bootstrap: BootstrapConfig = field(default_factory=BootstrapConfig)
 
     def __post_init__(self) -> None:
         if self.validation_year in self.train_years:
@@ -54,10 +61,15 @@ class RunConfig:
     def expert(self) -> ExpertConfig:
         return ExpertConfig(self.market, self.fqi, tuple(self.train_years), self.validation_year)
 
-    def dida_run(self, seed: int, delay_s: float | None = None) -> DIDARunConfig:
+    def dida_run(
+        self, seed: int, delay_s: float | None = None, full: bool = False
+    ) -> DIDARunConfig:
+        """The DIDA run of ``seed`` at ``delay_s``; extra delays of a sweep get
+        ``sweep_iterations`` iterations unless ``full`` (the decomposition's 0-s run
+        always uses the full count, the same procedure as the main run)."""
         delay = self.market.delay_s if delay_s is None else float(delay_s)
         dida = self.dida
-        if delay != self.market.delay_s:
+        if delay != self.market.delay_s and not full:
             dida = dataclasses.replace(dida, iterations=min(dida.iterations, self.sweep_iterations))
         return DIDARunConfig(self.expert, dida, delay, seed)
 
@@ -124,8 +136,10 @@ class Pipeline:
         self._experts[seed] = expert
         return expert
 
-    def dida(self, seed: int, delay_s: float | None = None, retrain: bool = False) -> DIDARun:
-        cfg = self.config.dida_run(seed, delay_s)
+    def dida(
+        self, seed: int, delay_s: float | None = None, retrain: bool = False, full: bool = False
+    ) -> DIDARun:
+        cfg = self.config.dida_run(seed, delay_s, full=full)
         run = None if retrain else load_dida_run(cfg, self.root)
         if run is not None:
             self.say(
@@ -171,6 +185,7 @@ class Pipeline:
         delay = cfg.market.delay_s
         results: dict[str, BacktestResult] = {}
         runs: dict[int, DIDARun] = {}
+        runs0: dict[int, DIDARun] = {}
         experts: dict[int, Expert] = {}
         for seed in cfg.seeds:
             expert = experts[seed] = self.expert(seed)
@@ -188,6 +203,14 @@ class Pipeline:
                 delay_s=delay,
                 name=f"DIDA ({delay:g}s) seed {seed}",
             )
+            if cfg.decompose:
+                run0 = runs0[seed] = self.dida(seed, 0.0, full=True)
+                results[f"imitator0_seed{seed}"] = run_backtest(
+                    market,
+                    self.imitator0_table(run0, year, delay),
+                    delay_s=delay,
+                    name=f"DIDA imitator trained at 0s, naive ({delay:g}s) seed {seed}",
+                )
         for ref in ("flat", "long", "short"):
             results[ref] = run_backtest(
                 market,
@@ -197,34 +220,55 @@ class Pipeline:
             )
         sweep = None
         if delays:
-            sweep = self.latency_sweep(year, delays, experts)
-        return YearResults(year, cfg, market, results, runs, experts, sweep)
+            sweep = self.latency_sweep(year, delays, experts, runs0)
+        comparison = compare_year(
+            {k: r.daily.to_numpy() for k, r in results.items()}, cfg.seeds, cfg.bootstrap
+        )
+        return YearResults(year, cfg, market, results, runs, experts, sweep, comparison, runs0)
+
+    def imitator0_table(self, run0: DIDARun, year: int, delay_s: float) -> np.ndarray:
+        """The 0-s imitator's table, widened to the pending actions of ``delay_s``: it
+        conditions on the last action only, as it was trained to."""
+        from fxdelay.learning.dida import expand_to_histories
+
+        table = self.dida_table(run0, year)
+        return expand_to_histories(table, self.config.market.with_delay(delay_s).n_pending)
 
     def latency_sweep(
-        self, year: int, delays: Sequence[float], experts: dict[int, Expert]
-    ) -> list[dict]:
+        self,
+        year: int,
+        delays: Sequence[float],
+        experts: dict[int, Expert],
+        runs0: dict[int, DIDARun] | None = None,
+    ):
+        """Naive expert, DIDA and (with the decomposition) the 0-s imitator at every
+        delay, each with its day-block interval, per seed and for the seed-mean."""
         market = self.market(year)
         rows = []
         for d in sorted({float(x) for x in delays}):
             for seed, expert in experts.items():
                 naive = run_backtest(market, expert.table(market), delay_s=d)
-                run = self.dida(seed, d)
+                run = self.dida(seed, d, full=d == 0.0 and self.config.decompose)
                 dida = run_backtest(market, self.dida_table(run, year), delay_s=d)
-                rows.append(
-                    {
-                        "delay_s": d,
-                        "seed": seed,
-                        "naive_return_pct": float(naive.stats["Return [%]"]),
-                        "dida_return_pct": float(dida.stats["Return [%]"]),
-                        "dida_iterations": run.config.dida.iterations,
-                        "dida_selected": run.selected,
-                    }
-                )
+                row = {
+                    "delay_s": d,
+                    "seed": seed,
+                    "naive_daily": naive.daily.to_numpy(),
+                    "dida_daily": dida.daily.to_numpy(),
+                    "dida_iterations": run.config.dida.iterations,
+                    "dida_selected": run.selected,
+                }
+                if runs0 and seed in runs0:
+                    imit = run_backtest(
+                        market, self.imitator0_table(runs0[seed], year, d), delay_s=d
+                    )
+                    row["imitator0_daily"] = imit.daily.to_numpy()
+                rows.append(row)
                 self.say(
-                    f"latency {d:g}s seed {seed}: naive {rows[-1]['naive_return_pct']:+.2f} %, "
-                    f"DIDA {rows[-1]['dida_return_pct']:+.2f} %"
+                    f"latency {d:g}s seed {seed}: naive {naive.stats['Return [%]']:+.2f} %, "
+                    f"DIDA {dida.stats['Return [%]']:+.2f} %"
                 )
-        return rows
+        return sweep_intervals(rows, self.config.bootstrap)
 
 
 @dataclass
@@ -235,9 +279,82 @@ class YearResults:
     results: dict[str, BacktestResult]
     runs: dict[int, DIDARun]
     experts: dict[int, Expert]
-    sweep: list[dict] | None = None
+    sweep: pd.DataFrame | None = None
+    comparison: YearComparison | None = None
+    runs0: dict[int, DIDARun] = field(default_factory=dict)  # the 0-s imitators (decomposition)
+    spreads: pd.DataFrame | None = None  # spread sensitivity table (see spread_sensitivity)
 
-    def stats_table(self):
-        import pandas as pd
-
+    def stats_table(self) -> pd.DataFrame:
         return pd.DataFrame({k: r.stats for k, r in self.results.items()}).T
+
+
+def spread_sensitivity(
+    config: RunConfig,
+    year: int,
+    spreads_pips: Sequence[float],
+    *,
+    data_dir: str | Path | None = None,
+    reports_root: str | Path | None = None,
+    progress: Callable[[str], None] | None = _stderr,
+    base: YearResults | None = None,
+) -> pd.DataFrame:
+    """Expert, naive expert and DIDA at each spread (in pips), each with its interval.
+
+    Each spread is a full configuration of its own: FQI learns a different policy when
+    trading costs more, so the experts and DIDA are trained (or reused from the cache)
+    per spread, with the same seeds. The decomposition's 0-s imitator is skipped here.
+    ``base`` (the year already evaluated at the configuration's own spread) is reused.
+    """
+    from fxdelay.market.config import PIP
+
+    spreads = [float(x) for x in spreads_pips]
+    bad = [x for x in spreads if not np.isfinite(x) or x < 0]
+    if bad:
+        raise ConfigError(f"spreads must be non-negative numbers of pips, got {bad[0]:g}")
+    if not spreads:
+        raise ConfigError("the spread table needs at least one spread")
+    rows = []
+    say = progress or (lambda _m: None)
+    for pips in sorted(set(spreads)):
+        price = round(pips * PIP, 12)
+        if base is not None and base.config.market.spread == price:
+            comp = base.comparison
+        else:
+            cfg = dataclasses.replace(
+                config,
+                market=dataclasses.replace(config.market, spread=price),
+                decompose=False,
+            )
+            say(f"spread table: {pips:g} pip")
+            yr = Pipeline(cfg, data_dir, reports_root, progress).evaluate_year(year)
+            comp = yr.comparison
+        assert comp is not None
+        for kind in ("expert", "naive", "dida"):
+            for tag in [f"seed{s}" for s in config.seeds] + ["mean"]:
+                iv = comp.returns[f"{kind}_{tag}"]
+                rows.append(
+                    {
+                        "spread_pips": pips,
+                        "policy": kind,
+                        "seed": tag.removeprefix("seed"),
+                        "estimate": iv.estimate,
+                        "ci_low": iv.low,
+                        "ci_high": iv.high,
+                        "p_value": float("nan"),
+                    }
+                )
+        for term in ("dida_minus_naive", "dida_minus_expert"):
+            for tag in [f"seed{s}" for s in config.seeds] + ["mean"]:
+                iv = comp.terms[term][tag]
+                rows.append(
+                    {
+                        "spread_pips": pips,
+                        "policy": term,
+                        "seed": tag.removeprefix("seed"),
+                        "estimate": iv.estimate,
+                        "ci_low": iv.low,
+                        "ci_high": iv.high,
+                        "p_value": iv.p_value,
+                    }
+                )
+    return pd.DataFrame(rows)

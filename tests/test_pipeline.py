@@ -94,12 +94,69 @@ def test_results_are_consistent(small_run):
         yr.results["naive_seed0"].stats["Return [%]"]
         != yr.results["expert_seed0"].stats["Return [%]"]
     )
-    sweep = {(r["delay_s"], r["seed"]): r for r in yr.sweep}
+    sweep = {(r["delay_s"], r["seed"]): r for r in yr.sweep.to_dict("records")}
     # the sweep at the main delay reuses the main DIDA run and the report's numbers
-    assert sweep[(10.0, 0)]["dida_return_pct"] == pytest.approx(
+    assert sweep[(10.0, "0")]["dida_return_pct"] == pytest.approx(
         yr.results["dida_seed0"].stats["Return [%]"]
     )
-    assert sweep[(30.0, 0)]["dida_iterations"] == 2
+    assert sweep[(30.0, "0")]["dida_iterations"] == 2
+    # the decomposition's 0-s imitator runs the full count, and is the sweep's 0-s DIDA
+    assert sweep[(0.0, "0")]["dida_iterations"] == SMALL.dida.iterations
+    assert sweep[(10.0, "0")]["imitator0_return_pct"] == pytest.approx(
+        yr.results["imitator0_seed0"].stats["Return [%]"]
+    )
+    for r in sweep.values():
+        assert r["naive_ci_low"] <= r["naive_return_pct"] <= r["naive_ci_high"]
+
+
+def test_decomposition_and_intervals(small_run):
+    _, yr, out, _, _ = small_run
+    comp = yr.comparison
+    ret = {k: r.stats["Return [%]"] for k, r in yr.results.items()}
+    for s in SMALL.seeds:
+        t = {name: by[f"seed{s}"] for name, by in comp.terms.items()}
+        assert t["delay_cost"].estimate == pytest.approx(
+            ret[f"expert_seed{s}"] - ret[f"naive_seed{s}"]
+        )
+        assert t["imitation_effect"].estimate == pytest.approx(
+            ret[f"imitator0_seed{s}"] - ret[f"naive_seed{s}"]
+        )
+        assert t["adaptation_effect"].estimate == pytest.approx(
+            ret[f"dida_seed{s}"] - ret[f"imitator0_seed{s}"]
+        )
+        assert 0 <= t["dida_minus_naive"].p_value <= 1
+        iv = comp.returns[f"dida_seed{s}"]
+        assert iv.low <= iv.estimate <= iv.high
+    stats = json.loads((out / "stats.json").read_text())
+    assert stats["uncertainty"]["bootstrap"]["block_days"] == 5
+    assert set(stats["uncertainty"]["terms"]) >= {
+        "delay_cost",
+        "imitation_effect",
+        "adaptation_effect",
+    }
+    assert "dida_seed0" in stats["policies"] and stats["summary"]
+    html = (out / "report.html").read_text()
+    assert "(c) delay adaptation" in html and "share won back" not in html
+    assert "blocks of 5 trading days" in html and "never used to choose" in html
+
+
+def test_spread_table(small_run, eurusd_store):
+    from fxdelay.pipeline import spread_sensitivity
+    from fxdelay.reports.run import spread_pivot, spread_verdict
+
+    pipe, yr, _, _, root = small_run
+    t = spread_sensitivity(
+        SMALL, 2019, [0.1, 0.3], data_dir=eurusd_store, reports_root=root, progress=None, base=yr
+    )
+    assert set(t["spread_pips"]) == {0.1, 0.3}
+    assert set(t["policy"]) >= {"expert", "naive", "dida", "dida_minus_naive"}
+    base = t[(t["spread_pips"] == 0.1) & (t["policy"] == "dida") & (t["seed"] == "0")]
+    assert base["estimate"].iloc[0] == pytest.approx(yr.results["dida_seed0"].stats["Return [%]"])
+    assert (t["ci_low"] <= t["estimate"]).all() and (t["estimate"] <= t["ci_high"]).all()
+    assert spread_pivot(t).shape[0] == 2 * 3  # two spreads x (two seeds + mean)
+    assert "Where the edge disappears" in spread_verdict(t)
+    with pytest.raises(ConfigError, match="non-negative"):
+        spread_sensitivity(SMALL, 2019, [0.1, -0.2], data_dir=eurusd_store, reports_root=root)
 
 
 def test_second_run_reuses_everything(small_run, eurusd_store):
@@ -109,7 +166,7 @@ def test_second_run_reuses_everything(small_run, eurusd_store):
     pipe = Pipeline(SMALL, data_dir=eurusd_store, reports_root=root, progress=again.append)
     pipe.evaluate_year(2019)
     assert not any("training" in m or "iterations on" in m for m in again), again
-    assert sum("reusing" in m for m in again) == 4
+    assert sum("reusing" in m for m in again) == 6  # experts, DIDA, 0-s imitators
     # a reloaded expert acts exactly as the one just trained
     first, _, _, _, _ = small_run
     market = first.market(2019)
@@ -124,7 +181,9 @@ def test_loaded_report_for_notebooks(small_run):
     assert rep.minutes("dida_seed0")["reward"].sum() * 100 == pytest.approx(
         yr.results["dida_seed0"].stats["Return [%]"]
     )
-    assert rep.latency is not None and len(rep.latency) == 6
+    assert rep.latency is not None and len(rep.latency) == 9  # 3 delays x (2 seeds + mean)
+    assert rep.decomposition is not None and "adaptation_effect" in rep.decomposition
+    assert "uncertainty" in rep.stats_json
 
 
 def stores(data_dir, reports) -> list[str]:
@@ -145,7 +204,16 @@ def test_cli_backtest_warm_and_errors(small_run, eurusd_store, capsys):
     assert "no expert" in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("bad", [["--spread=-1e-5"], ["--delay=-10"], ["--session", "17:00-07:00"]])
+@pytest.mark.parametrize(
+    "bad",
+    [
+        ["--spread=-1e-5"],
+        ["--delay=-10"],
+        ["--session", "17:00-07:00"],
+        ["--spreads", "0.1", "-0.2"],
+        ["--block-days", "0"],
+    ],
+)
 def test_cli_bad_market_options_are_one_sentence(bad, eurusd_store, tmp_path, capsys):
     assert main(["backtest", "--year", "2019", *stores(eurusd_store, tmp_path), *bad]) == 2
     err = capsys.readouterr().err

@@ -7,6 +7,7 @@ import dataclasses
 import shlex
 import sys
 
+from fxdelay.backtest.uncertainty import BootstrapConfig
 from fxdelay.common.errors import ConfigError
 from fxdelay.learning.dida import BoostedParams, DIDAConfig, ExtraTreesParams
 from fxdelay.learning.fqi import FQIConfig, XGBParams
@@ -100,6 +101,31 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
         default=D.sweep_iterations,
         help="DIDA iterations for the extra delays of --delays (default 5)",
     )
+    g.add_argument(
+        "--no-decompose",
+        action="store_true",
+        help="skip the decomposition's extra DIDA run per seed (an imitator trained at 0 s, "
+        "replayed naively under the delay)",
+    )
+    g = p.add_argument_group("uncertainty")
+    g.add_argument(
+        "--block-days",
+        type=int,
+        default=D.bootstrap.block_days,
+        help="trading days per bootstrap block (default 5, one trading week)",
+    )
+    g.add_argument(
+        "--resamples",
+        type=int,
+        default=D.bootstrap.n_resamples,
+        help=f"bootstrap resamples (default {D.bootstrap.n_resamples})",
+    )
+    g.add_argument(
+        "--bootstrap-seed",
+        type=int,
+        default=D.bootstrap.seed,
+        help="seed of the bootstrap's resampling (default 0)",
+    )
 
 
 def run_config_from_args(a: argparse.Namespace) -> RunConfig:
@@ -140,6 +166,10 @@ def run_config_from_args(a: argparse.Namespace) -> RunConfig:
         validation_year=a.validation,
         seeds=tuple(a.seeds),
         sweep_iterations=a.sweep_iterations,
+        decompose=not a.no_decompose,
+        bootstrap=BootstrapConfig(
+            block_days=a.block_days, n_resamples=a.resamples, seed=a.bootstrap_seed
+        ),
     )
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 from fxdelay.backtest.engine import run_backtest
 from fxdelay.cli.common import add_run_options, run_config_from_args
@@ -33,6 +34,29 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_run_options(e)
     e.add_argument("--year", type=int, required=True)
     e.set_defaults(func=_evaluate)
+    q = s.add_parser(
+        "search",
+        help="search FQI settings on the validation year only (checkpointed, resumable)",
+        description="Train FQI for each candidate of the documented grid (gamma, tree depth, "
+        "min_child_weight, state window; the iteration counts 4/8/12 are read off each run) "
+        "on the training years and score it on the validation year only (the test year is "
+        "never read). Each (candidate, seed) is saved as it finishes; a rerun skips them. "
+        "Writes scores.csv, summary.csv and search.png into --out.",
+    )
+    add_run_options(q)
+    q.add_argument("--out", default=None, help="search folder (default <reports-dir>/fqi_search)")
+    q.add_argument(
+        "--max-iterations",
+        type=int,
+        default=12,
+        help="FQI iterations trained per candidate (default 12)",
+    )
+    q.add_argument(
+        "--summary-only",
+        action="store_true",
+        help="only summarise and plot what is already checkpointed",
+    )
+    q.set_defaults(func=_search)
 
 
 def _train(a: argparse.Namespace) -> int:
@@ -55,4 +79,36 @@ def _evaluate(a: argparse.Namespace) -> int:
                 f"seed {seed} {a.year} delay {delay:g}s: return {r.stats['Return [%]']:+.2f} %, "
                 f"{r.stats['Trades per Day']:.1f} trades/day, Sharpe {r.stats['Sharpe Ratio (daily, ann.)']:.2f}"
             )
+    return 0
+
+
+def _search(a: argparse.Namespace) -> int:
+    from fxdelay.learning.search import default_grid, load_search, run_search, summarise
+    from fxdelay.reports.search import plot_search
+
+    cfg = run_config_from_args(a)
+    pipe = Pipeline(cfg, a.data_dir, a.reports_dir)
+    out = Path(a.out) if a.out else pipe.root / "fqi_search"
+    if a.summary_only:
+        scores = load_search(out)
+    else:
+        scores = run_search(
+            default_grid(a.max_iterations),
+            cfg.seeds,
+            out,
+            market=cfg.market,
+            fqi=cfg.fqi,
+            train_years=cfg.train_years,
+            validation_year=cfg.validation_year,
+            data_dir=a.data_dir,
+            progress=pipe.say,
+        )
+    summary = summarise(scores, tuple(k for k in (4, 8, 12) if k <= a.max_iterations))
+    scores.to_csv(out / "scores.csv", index=False)
+    summary.to_csv(out / "summary.csv", index=False)
+    plot_search(
+        scores, summary, f"FQI search, scored on {cfg.validation_year} only", out / "search.png"
+    )
+    print(summary.to_string(index=False, float_format=lambda x: f"{x:.2f}"))
+    print(f"chosen (highest score): {summary.iloc[0]['candidate']}; figure {out / 'search.png'}")
     return 0

@@ -74,25 +74,40 @@ def plot_iteration_scores(
 
 
 def plot_latency(sweep: pd.DataFrame, title: str, path: Path) -> None:
-    """Return versus execution delay, naive expert and DIDA (mean and each seed)."""
+    """Return versus execution delay: the seed-mean policy with its 95 % day-block
+    bootstrap band, and each seed as a thin line."""
     fig = Figure(figsize=(7, 4), dpi=110)
     ax = fig.subplots()
-    for col, colour, label in (
-        ("naive_return_pct", "#ff7f0e", "expert, naive"),
-        ("dida_return_pct", "#2ca02c", "DIDA"),
+    seeds = sweep["seed"].astype(str)
+    mean_rows = sweep[seeds == "mean"].sort_values("delay_s")
+    per_seed = sweep[seeds != "mean"]
+    for kind, colour, label in (
+        ("naive", "#ff7f0e", "expert, naive"),
+        ("imitator0", "#9467bd", "imitator trained at 0 s, naive"),
+        ("dida", "#2ca02c", "DIDA"),
     ):
-        mean = sweep.groupby("delay_s")[col].mean()
-        ax.plot(
-            mean.index, mean.to_numpy(), marker="o", color=colour, label=f"{label} (mean of seeds)"
-        )
-        for _, g in sweep.groupby("seed"):
+        col = f"{kind}_return_pct"
+        if col not in sweep:
+            continue
+        x = mean_rows["delay_s"].to_numpy()
+        ax.plot(x, mean_rows[col], marker="o", color=colour, label=f"{label} (mean of seeds)")
+        if f"{kind}_ci_low" in mean_rows:
+            ax.fill_between(
+                x,
+                mean_rows[f"{kind}_ci_low"],
+                mean_rows[f"{kind}_ci_high"],
+                color=colour,
+                alpha=0.15,
+            )
+        for _, g in per_seed.groupby("seed"):
+            g = g.sort_values("delay_s")
             ax.plot(g["delay_s"], g[col], color=colour, alpha=0.35, lw=0.8)
-    if "dida_iterations" in sweep:
-        its = sweep.groupby("delay_s")["dida_iterations"].first()
-        mean = sweep.groupby("delay_s")["dida_return_pct"].mean()
+    if "dida_iterations" in per_seed:
+        its = per_seed.groupby("delay_s")["dida_iterations"].first()
+        mean = mean_rows.set_index("delay_s")["dida_return_pct"]
         for d, k in its.items():
             ax.annotate(
-                f"{k} it.",
+                f"{int(k)} it.",
                 (d, mean[d]),
                 textcoords="offset points",
                 xytext=(4, 6),

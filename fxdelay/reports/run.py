@@ -109,22 +109,9 @@ def _html(
     manifest: dict,
 ) -> str:
     cfg = yr.config
-    rows = []
-    for seed in cfg.seeds:
-        e = yr.results[f"expert_seed{seed}"].stats["Return [%]"]
-        n = yr.results[f"naive_seed{seed}"].stats["Return [%]"]
-        d = yr.results[f"dida_seed{seed}"].stats["Return [%]"]
-        won = (d - n) / (e - n) * 100 if abs(e - n) > 1e-9 else float("nan")
-        rows.append(
-            f"<tr><td>{seed}</td><td>{e:+.2f}</td><td>{n:+.2f}</td><td>{d:+.2f}</td>"
-            f"<td>{e - n:+.2f}</td><td>{won:.0f} %</td><td>{yr.runs[seed].selected}</td></tr>"
-        )
-    summary = (
-        "<table><tr><th>seed</th><th>expert, no delay [%]</th><th>expert naive [%]</th><th>DIDA [%]</th>"
-        "<th>cost of delay [pts]</th><th>share won back by DIDA</th><th>DIDA iteration</th></tr>"
-        + "".join(rows)
-        + "</table>"
-    )
+    comp = yr.comparison
+    summary = _summary_html(yr) if comp is not None else ""
+    words = "".join(f"<li>{html.escape(t)}</li>" for t in comp.sentences()) if comp else ""
     parts = [
         "<!doctype html><html><head><meta charset='utf-8'>",
         f"<title>fxdelay report {yr.year}</title>",
@@ -137,11 +124,21 @@ def _html(
         f"(price units), {yr.market.n_days} trading days ({yr.market.days[0].date()} to {yr.market.days[-1].date()}). "
         f"Experts: FQI + XGBoost trained on {list(cfg.train_years)}, iteration chosen on {cfg.validation_year}; "
         f"DIDA: {_imitator_text(cfg)}, {cfg.dida.iterations} iterations, chosen on {cfg.validation_year}. "
-        "The share won back is (DIDA - naive) / (expert - naive); above 100 % DIDA beats the "
-        "undelayed expert itself. "
-        "Returns are simple, in % of the invested amount, spread included.</p>",
-        "<h2>Summary</h2>",
+        f"Every model and setting was selected on {cfg.validation_year} or earlier; {yr.year} "
+        "was never used to choose anything (the FQI settings came from a search scored on "
+        f"{cfg.validation_year} only, see <code>fxdelay expert search</code>). "
+        "Returns are simple, in % of the invested amount, spread included. "
+        f"The default spread is {cfg.market.spread} price units; real Dukascopy quotes for two "
+        "2019 days have a median spread of 0.30 pip over 07-17 UTC (DESIGN.md §7), so see the "
+        "spread table for what the edge is worth at realistic costs.</p>",
+        "<h2>Summary: returns with 95 % intervals, and what DIDA's margin is made of</h2>",
+        "<p>(a) is what the delay costs the expert; (b) is what an imitator trained by the same "
+        "DIDA procedure <em>without</em> delay gains over the naive expert when replayed naively "
+        "under the delay (a different, cheaper policy, no latency knowledge); (c) is what "
+        "training DIDA under the delay adds on top of that, i.e. latency won back. "
+        "(b) + (c) = DIDA - naive. Columns are points of return, estimate [95 % interval].</p>",
         summary,
+        f"<ul>{words}</ul>",
         "<h2>Equity curves</h2>",
         _img(figures["equity"]),
         "<h2>Statistics</h2>",
@@ -153,10 +150,23 @@ def _html(
         "</div>",
     ]
     if sweep is not None:
+        its = sorted({int(k) for k in sweep.get("dida_iterations", pd.Series(dtype=int)).dropna()})
         parts += [
             "<h2>Cost of latency</h2>",
+            "<p>Every point carries its 95 % day-block bootstrap interval (bands: the seed-mean "
+            f"policy). DIDA iterations per delay: {', '.join(map(str, its))} (the main delay and "
+            "0 s run the full count; other delays run <code>--sweep-iterations</code>).</p>",
             _img(figures["latency"]),
             sweep.to_html(index=False, float_format=lambda x: f"{x:.3f}"),
+        ]
+    spreads = getattr(yr, "spreads", None)
+    if spreads is not None:
+        parts += [
+            "<h2>Spread sensitivity</h2>",
+            "<p>Each spread retrains the experts and DIDA (costs change what FQI learns), "
+            "same seeds. The measured Dukascopy median spread for 2019-02-04/05, 07-17 UTC, "
+            f"is 0.30 pip. {html.escape(spread_verdict(spreads))}</p>",
+            spread_pivot(spreads).to_html(),
         ]
     parts += ["<h2>Policy heatmaps</h2><div class='grid'>"]
     parts += [
@@ -184,7 +194,18 @@ def write_year_report(pipe: Pipeline, yr: YearResults, out: Path, command: str =
         stats.index.name = "policy"
         stats.insert(0, "name", [r.name for r in yr.results.values()])
         stats.to_csv(tmp / "stats.csv")
-        write_json_atomic(tmp / "stats.json", {k: r.stats.to_dict() for k, r in yr.results.items()})
+        payload = {"policies": {k: r.stats.to_dict() for k, r in yr.results.items()}}
+        if yr.comparison is not None:
+            payload["uncertainty"] = yr.comparison.to_dict()
+            payload["summary"] = yr.comparison.sentences()
+            yr.comparison.per_seed_table().to_csv(tmp / "decomposition.csv", index=False)
+        if yr.sweep is not None:
+            payload["latency"] = yr.sweep.to_dict(orient="records")
+        if getattr(yr, "spreads", None) is not None:
+            yr.spreads.to_csv(tmp / "spreads.csv", index=False)
+            payload["spreads"] = yr.spreads.to_dict(orient="records")
+            payload["spreads_verdict"] = spread_verdict(yr.spreads)
+        write_json_atomic(tmp / "stats.json", payload)
         pd.DataFrame({k: r.daily for k, r in yr.results.items()}).to_csv(tmp / "daily_returns.csv")
         figures = {"equity": tmp / "equity.png"}
         plot_equity(
@@ -217,8 +238,8 @@ def write_year_report(pipe: Pipeline, yr: YearResults, out: Path, command: str =
             {f"seed {s}": e.iteration for s, e in yr.experts.items()},
         )
         sweep = None
-        if yr.sweep:
-            sweep = pd.DataFrame(yr.sweep)
+        if yr.sweep is not None and len(yr.sweep):
+            sweep = yr.sweep
             sweep.to_csv(tmp / "latency.csv", index=False)
             figures["latency"] = tmp / "latency.png"
             plot_latency(
@@ -246,6 +267,81 @@ def write_year_report(pipe: Pipeline, yr: YearResults, out: Path, command: str =
     return out
 
 
+def _summary_html(yr: YearResults) -> str:
+    comp = yr.comparison
+    assert comp is not None
+    cols = [
+        ("expert", "expert, no delay"),
+        ("naive", "expert naive"),
+        ("imitator0", "imitator@0 s, naive"),
+        ("dida", "DIDA"),
+        ("delay_cost", "(a) delay cost"),
+        ("imitation_effect", "(b) imitation effect"),
+        ("adaptation_effect", "(c) delay adaptation"),
+        ("dida_minus_naive", "DIDA - naive"),
+        ("dida_minus_expert", "DIDA - expert"),
+    ]
+    table = comp.per_seed_table()
+    cols = [(k, label) for k, label in cols if k in table.columns]
+    head = "".join(f"<th>{html.escape(label)}</th>" for _, label in cols)
+    rows = []
+    for _, r in table.iterrows():
+        cells = []
+        for k, _ in cols:
+            text = html.escape(str(r[k]))
+            p = r.get(f"{k} p", "")
+            if p not in ("", None) and str(r["seed"]) != "mean ± std":
+                sig = float(p) < 0.05
+                text += f"<br><small>p = {p}</small>"
+                if sig:
+                    text = f"<b>{text}</b>"
+            cells.append(f"<td>{text}</td>")
+        tag = str(r["seed"])
+        it = yr.runs[int(tag)].selected if tag.isdigit() and int(tag) in yr.runs else ""
+        rows.append(f"<tr><td>{html.escape(tag)}</td>{''.join(cells)}<td>{it}</td></tr>")
+    return (
+        f"<table><tr><th>seed</th>{head}<th>DIDA iteration</th></tr>"
+        + "".join(rows)
+        + "</table><p><small>Bold: p &lt; 0.05 (paired bootstrap on the same days). 'mean' "
+        "is the seed-averaged policy with its day-bootstrap interval; 'mean ± std' is over "
+        "the seeds' own numbers.</small></p>"
+    )
+
+
+def spread_pivot(spreads: pd.DataFrame) -> pd.DataFrame:
+    """The spread table as a reader wants it: spreads down, policies across."""
+    t = spreads.assign(cell=spreads.apply(_cell, axis=1))
+    return t.pivot_table(
+        index=["spread_pips", "seed"], columns="policy", values="cell", aggfunc="first"
+    )
+
+
+def _cell(r: pd.Series) -> str:
+    out = f"{r['estimate']:+.2f} [{r['ci_low']:+.2f}, {r['ci_high']:+.2f}]"
+    if pd.notna(r.get("p_value")):
+        out += f" p={r['p_value']:.3f}"
+    return out
+
+
+def spread_verdict(spreads: pd.DataFrame) -> str:
+    """Where the edge disappears: the smallest spread at which the seed-mean policy's
+    interval no longer lies above zero, for the expert, the naive expert and DIDA."""
+    mean = spreads[spreads["seed"] == "mean"]
+    out = []
+    for policy in ("expert", "naive", "dida"):
+        g = mean[mean["policy"] == policy].sort_values("spread_pips")
+        if g.empty:
+            continue
+        gone = g[g["ci_low"] <= 0]
+        if gone.empty:
+            out.append(f"{policy}: an edge above zero at every spread tested")
+        else:
+            out.append(
+                f"{policy}: no edge distinguishable from zero from {gone['spread_pips'].iloc[0]:g} pip"
+            )
+    return "Where the edge disappears (seed-mean interval reaches zero): " + "; ".join(out) + "."
+
+
 @dataclass
 class LoadedReport:
     """A finished ``reports/<year>/`` folder, as the notebooks read it."""
@@ -268,6 +364,21 @@ class LoadedReport:
         p = self.folder / "latency.csv"
         return pd.read_csv(p) if p.exists() else None
 
+    @property
+    def stats_json(self) -> dict:
+        return read_json(self.folder / "stats.json")
+
+    @property
+    def decomposition(self) -> pd.DataFrame | None:
+        """Per-seed returns and decomposition terms with intervals (as written)."""
+        p = self.folder / "decomposition.csv"
+        return pd.read_csv(p, dtype=str) if p.exists() else None
+
+    @property
+    def spreads(self) -> pd.DataFrame | None:
+        p = self.folder / "spreads.csv"
+        return pd.read_csv(p) if p.exists() else None
+
 
 def load_report(folder: str | Path) -> LoadedReport:
     from fxdelay.common.errors import DataError
@@ -285,4 +396,11 @@ def load_report(folder: str | Path) -> LoadedReport:
     )
 
 
-__all__ = ["LoadedReport", "heatmap_iterations", "load_report", "write_year_report"]
+__all__ = [
+    "LoadedReport",
+    "heatmap_iterations",
+    "load_report",
+    "spread_pivot",
+    "spread_verdict",
+    "write_year_report",
+]

@@ -1,0 +1,254 @@
+"""A small, documented search over FQI settings, scored on the validation year only.
+
+Why a search at all: the first pipeline's experts made +3.42 and +0.71 % in 2019,
+below DESIGN.md §6's calibration, and their 2018 score swings by points from one FQI
+iteration to the next. Why this shape:
+
+- every candidate is trained on the training years and scored on the *validation*
+  year (2018 by default) only; the test year is never read here;
+- every FQI iteration's validation return is kept, so the number of iterations is a
+  search dimension at no extra cost (a candidate with ``K`` iterations is the first
+  ``K`` of a longer run);
+- a candidate's score is the mean, over seeds and over its last three iterations
+  (``K - 2 .. K``), of the validation return. The pipeline then keeps the best
+  iteration on 2018; scoring with that maximum would reward the candidates whose
+  score swings most. The plateau mean rewards settings whose late iterations are
+  good *and* stable;
+- results are checkpointed one (candidate, seed) file at a time, so an interrupted
+  search resumes where it stopped.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from fxdelay.backtest.engine import run_backtest
+from fxdelay.common.errors import ConfigError
+from fxdelay.common.manifest import config_hash, read_json, write_json_atomic, write_manifest
+from fxdelay.learning.fqi import FQIConfig, QModel, fit_fqi
+from fxdelay.market.config import MarketConfig
+from fxdelay.market.market import Market, build_market
+
+PLATEAU = 3  # iterations averaged in a candidate's score
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """One FQI setting of the search; ``iterations`` is the longest run trained."""
+
+    gamma: float = 0.9
+    max_depth: int = 4
+    min_child_weight: float = 2000.0
+    window: int = 60
+    iterations: int = 12
+
+    def __post_init__(self) -> None:
+        if self.window < 1 or self.max_depth < 1 or self.iterations < PLATEAU:
+            raise ConfigError(
+                f"a search candidate needs window >= 1, depth >= 1 and >= {PLATEAU} iterations"
+            )
+
+    @property
+    def name(self) -> str:
+        return (
+            f"g{self.gamma:g}_d{self.max_depth}_mcw{self.min_child_weight:g}_w{self.window}"
+            f"_k{self.iterations}"
+        )
+
+    def fqi(self, base: FQIConfig) -> FQIConfig:
+        xgb = dataclasses.replace(
+            base.xgb, max_depth=self.max_depth, min_child_weight=self.min_child_weight
+        )
+        return dataclasses.replace(base, gamma=self.gamma, iterations=self.iterations, xgb=xgb)
+
+    def market(self, base: MarketConfig) -> MarketConfig:
+        return dataclasses.replace(base, window=self.window, delay_s=0.0)
+
+
+def default_grid(iterations: int = 12) -> list[Candidate]:
+    """The documented grid: the current default, then one dimension changed at a time
+    (gamma, depth, min_child_weight, window). The iteration counts ``4, 8, 12`` are read
+    off every run. Small on purpose: the machine has two shared cores."""
+    base = Candidate(iterations=iterations)
+    r = dataclasses.replace
+    return [
+        base,
+        r(base, gamma=0.5),
+        r(base, gamma=0.99),
+        r(base, max_depth=2),
+        r(base, max_depth=6),
+        r(base, min_child_weight=500.0),
+        r(base, min_child_weight=8000.0),
+        r(base, window=30),
+        r(base, window=15),
+    ]
+
+
+def _checkpoint(folder: Path, cand: Candidate, seed: int) -> Path:
+    return folder / "runs" / f"{cand.name}_seed{seed}.json"
+
+
+def run_search(
+    candidates: Sequence[Candidate],
+    seeds: Sequence[int],
+    folder: Path,
+    *,
+    market: MarketConfig | None = None,
+    fqi: FQIConfig | None = None,
+    train_years: Iterable[int] = (2016, 2017),
+    validation_year: int = 2018,
+    data_dir: str | Path | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> pd.DataFrame:
+    """Train every (candidate, seed) not yet checkpointed under ``folder``; return every
+    iteration's validation score as a long table."""
+    say = progress or (lambda _m: None)
+    base_market = market or MarketConfig()
+    base_fqi = fqi or FQIConfig()
+    train_years = tuple(sorted(train_years))
+    if validation_year in train_years:
+        raise ConfigError(f"validation year {validation_year} is also a training year")
+    folder = Path(folder)
+    markets: dict[tuple, Market] = {}
+
+    def get_market(cfg: MarketConfig, years: tuple[int, ...]) -> Market:
+        key = (cfg.window, years)
+        if key not in markets:
+            markets[key] = build_market(cfg, years, data_dir=data_dir)
+        return markets[key]
+
+    write_manifest(
+        folder,
+        kind="fqi-search",
+        config={"market": base_market, "fqi": base_fqi},
+        candidates=[dataclasses.asdict(c) for c in candidates],
+        seeds=list(seeds),
+        train_years=list(train_years),
+        validation_year=validation_year,
+        score=f"mean validation return over seeds and the last {PLATEAU} iterations",
+    )
+    for cand in candidates:
+        mcfg = cand.market(base_market)
+        fcfg = cand.fqi(base_fqi)
+        for seed in seeds:
+            path = _checkpoint(folder, cand, seed)
+            if path.exists():
+                continue
+            train = get_market(mcfg, train_years)
+            val = get_market(mcfg, (validation_year,))
+            t0 = time.perf_counter()
+            rows = _score_run(train, val, fcfg, seed)
+            write_json_atomic(
+                path,
+                {
+                    "candidate": dataclasses.asdict(cand),
+                    "name": cand.name,
+                    "seed": seed,
+                    "key": config_hash({"market": mcfg, "fqi": fcfg}),
+                    "scores": rows,
+                    "train_seconds": round(time.perf_counter() - t0, 1),
+                },
+            )
+            last = rows[-1]["validation_return_pct"]
+            say(
+                f"search {cand.name} seed {seed}: {time.perf_counter() - t0:.0f} s, "
+                f"last iteration {last:+.2f} %, best {max(r['validation_return_pct'] for r in rows):+.2f} %"
+            )
+    return load_search(folder)
+
+
+def _score_run(train: Market, val: Market, fcfg: FQIConfig, seed: int) -> list[dict]:
+    """Train one FQI run; every iteration's undelayed validation return."""
+    ret, cost = train.returns_and_costs(0.0)
+    _, vcost = val.returns_and_costs(0.0)
+    vfeat = val.agent_features()
+    rows: list[dict] = []
+    t0 = time.perf_counter()
+
+    def score(k: int, model: QModel) -> float:
+        table = model.greedy_table(vfeat, vcost[:, :-1])
+        res = run_backtest(val, table, delay_s=0.0)
+        rows.append(
+            {
+                "iteration": k,
+                "validation_return_pct": float(res.stats["Return [%]"]),
+                "validation_trades_per_day": float(res.stats["Trades per Day"]),
+                "elapsed_s": round(time.perf_counter() - t0, 1),
+            }
+        )
+        return rows[-1]["validation_return_pct"]
+
+    fit_fqi(train.agent_features(), ret, cost, fcfg, seed=seed, score=score)
+    return rows
+
+
+def load_search(folder: Path) -> pd.DataFrame:
+    """Every checkpointed iteration score: one row per (candidate, seed, iteration)."""
+    rows = []
+    for path in sorted((Path(folder) / "runs").glob("*.json")):
+        run = read_json(path)
+        for r in run["scores"]:
+            rows.append({**run["candidate"], "name": run["name"], "seed": run["seed"], **r})
+    if not rows:
+        raise ConfigError(f"no finished search runs under {folder}")
+    return pd.DataFrame(rows)
+
+
+def summarise(scores: pd.DataFrame, iteration_counts: Sequence[int] = (4, 8, 12)) -> pd.DataFrame:
+    """One row per (candidate, K): the plateau score (mean over seeds of the mean of
+    iterations K-2..K), its spread over seeds, and the best-iteration score the
+    pipeline's selection would see (optimistic: a maximum of noisy values)."""
+    out = []
+    for name, g in scores.groupby("name"):
+        top = int(g["iteration"].max())
+        for k in iteration_counts:
+            if k > top or k < PLATEAU:
+                continue
+            window = g[(g["iteration"] > k - PLATEAU) & (g["iteration"] <= k)]
+            per_seed = window.groupby("seed")["validation_return_pct"].mean()
+            best = g[g["iteration"] <= k].groupby("seed")["validation_return_pct"].max()
+            first = g.iloc[0]
+            out.append(
+                {
+                    "candidate": f"{name.rsplit('_k', 1)[0]}_K{k}",
+                    "gamma": first["gamma"],
+                    "max_depth": int(first["max_depth"]),
+                    "min_child_weight": first["min_child_weight"],
+                    "window": int(first["window"]),
+                    "iterations": k,
+                    "seeds": len(per_seed),
+                    "score": float(per_seed.mean()),
+                    "score_std_over_seeds": float(per_seed.std(ddof=1))
+                    if len(per_seed) > 1
+                    else float("nan"),
+                    "best_iteration_score": float(best.mean()),
+                    "trades_per_day": float(window["validation_trades_per_day"].mean()),
+                }
+            )
+    table = pd.DataFrame(out).sort_values("score", ascending=False).reset_index(drop=True)
+    return table
+
+
+def best_candidate(summary: pd.DataFrame, min_seeds: int = 1) -> pd.Series:
+    ok = summary[summary["seeds"] >= min_seeds]
+    if ok.empty:
+        raise ConfigError("no candidate has enough finished seeds to choose from")
+    return ok.iloc[int(np.argmax(ok["score"].to_numpy()))]
+
+
+__all__ = [
+    "Candidate",
+    "PLATEAU",
+    "best_candidate",
+    "default_grid",
+    "load_search",
+    "run_search",
+    "summarise",
+]
