@@ -106,7 +106,7 @@ class YearComparison:
                 else f"not distinguishable from noise (p = {m.p_value:.3f})"
             )
             out.append(
-                f"{label}: {m.text()} points over the seeds' mean, {verdict}; "
+                f"{label}: {m.text()} points for the seed-averaged policies, {verdict}; "
                 f"significant for {n_sig} of {len(self.seeds)} seeds on its own."
             )
         return out

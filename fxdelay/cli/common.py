@@ -76,8 +76,36 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
         default=list(D.seeds),
         help="expert/DIDA seeds (default 0 1)",
     )
-    g.add_argument("--fqi-iterations", type=int, default=D.fqi.iterations)
-    g.add_argument("--gamma", type=float, default=D.fqi.gamma, help="FQI discount factor")
+    g.add_argument(
+        "--window",
+        type=int,
+        default=D.market.window,
+        help=f"one-minute price changes in the state (default {D.market.window})",
+    )
+    g.add_argument(
+        "--fqi-iterations",
+        type=int,
+        default=D.fqi.iterations,
+        help=f"FQI iterations; the best on the validation year is kept (default {D.fqi.iterations})",
+    )
+    g.add_argument(
+        "--gamma",
+        type=float,
+        default=D.fqi.gamma,
+        help=f"FQI discount factor (default {D.fqi.gamma})",
+    )
+    g.add_argument(
+        "--depth",
+        type=int,
+        default=D.fqi.xgb.max_depth,
+        help=f"FQI regressor tree depth (default {D.fqi.xgb.max_depth})",
+    )
+    g.add_argument(
+        "--min-child-weight",
+        type=float,
+        default=D.fqi.xgb.min_child_weight,
+        help=f"FQI regressor min_child_weight (default {D.fqi.xgb.min_child_weight:g})",
+    )
     g.add_argument(
         "--threads", type=int, default=D.fqi.xgb.nthread, help="threads for XGBoost and Extra Trees"
     )
@@ -145,11 +173,17 @@ def run_config_from_args(a: argparse.Namespace) -> RunConfig:
         session_start=start,
         session_end=end,
         price_model=a.price_model,
+        window=a.window,
     )
     fqi = FQIConfig(
         gamma=a.gamma,
         iterations=a.fqi_iterations,
-        xgb=dataclasses.replace(XGBParams(), nthread=a.threads),
+        xgb=dataclasses.replace(
+            XGBParams(),
+            nthread=a.threads,
+            max_depth=a.depth,
+            min_child_weight=a.min_child_weight,
+        ),
     )
     dida = DIDAConfig(
         iterations=a.dida_iterations,

@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 
@@ -75,30 +76,39 @@ def plot_iteration_scores(
 
 def plot_latency(sweep: pd.DataFrame, title: str, path: Path) -> None:
     """Return versus execution delay: the seed-mean policy with its 95 % day-block
-    bootstrap band, and each seed as a thin line."""
+    bootstrap interval as error bars, and each seed as a thin line."""
     fig = Figure(figsize=(7, 4), dpi=110)
     ax = fig.subplots()
     seeds = sweep["seed"].astype(str)
     mean_rows = sweep[seeds == "mean"].sort_values("delay_s")
     per_seed = sweep[seeds != "mean"]
-    for kind, colour, label in (
+    span = float(np.ptp(sweep["delay_s"])) or 1.0
+    styles = (
         ("naive", "#ff7f0e", "expert, naive"),
         ("imitator0", "#9467bd", "imitator trained at 0 s, naive"),
         ("dida", "#2ca02c", "DIDA"),
-    ):
+    )
+    for shift, (kind, colour, label) in enumerate(styles):
         col = f"{kind}_return_pct"
         if col not in sweep:
             continue
-        x = mean_rows["delay_s"].to_numpy()
-        ax.plot(x, mean_rows[col], marker="o", color=colour, label=f"{label} (mean of seeds)")
+        # side by side (a small offset in x) so the three intervals stay legible
+        x = mean_rows["delay_s"].to_numpy() + (shift - 1) * 0.012 * span
+        y = mean_rows[col].to_numpy()
+        err = None
         if f"{kind}_ci_low" in mean_rows:
-            ax.fill_between(
-                x,
-                mean_rows[f"{kind}_ci_low"],
-                mean_rows[f"{kind}_ci_high"],
-                color=colour,
-                alpha=0.15,
-            )
+            low, high = mean_rows[f"{kind}_ci_low"], mean_rows[f"{kind}_ci_high"]
+            err = [y - low.to_numpy(), high.to_numpy() - y]
+        ax.errorbar(
+            x,
+            y,
+            yerr=err,
+            marker="o",
+            ms=4,
+            capsize=3,
+            color=colour,
+            label=f"{label} (mean of seeds, 95 % interval)",
+        )
         for _, g in per_seed.groupby("seed"):
             g = g.sort_values("delay_s")
             ax.plot(g["delay_s"], g[col], color=colour, alpha=0.35, lw=0.8)
