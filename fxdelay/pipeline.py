@@ -19,9 +19,11 @@ import numpy as np
 from fxdelay.backtest.engine import BacktestResult, run_backtest
 from fxdelay.backtest.policies import reference_actions
 from fxdelay.common.errors import ConfigError, ModelError
+from fxdelay.common.lock import stage_lock
 from fxdelay.common.paths import reports_dir
+from fxdelay.common.stage import load_or_build
 from fxdelay.learning.dida import DIDAConfig
-from fxdelay.learning.dida_run import DIDARun, DIDARunConfig, load_dida_run, train_dida_run
+from fxdelay.learning.dida_run import DIDARun, DIDARunConfig, read_dida_run, train_dida_run
 from fxdelay.learning.expert import Expert, ExpertConfig, expert_dir, load_expert, train_expert
 from fxdelay.learning.fqi import FQIConfig
 from fxdelay.market.config import MarketConfig
@@ -97,23 +99,19 @@ class Pipeline:
 
     # -- stages --------------------------------------------------------------------------
     def expert(self, seed: int, retrain: bool = False, train_missing: bool = True) -> Expert:
+        """The expert of ``seed``: reused when its folder is whole, rebuilt (one line naming
+        the damaged file) when not, trained when missing. Without ``train_missing``
+        (commands that only evaluate) a missing or damaged expert is one error."""
         if seed in self._experts and not retrain:
             return self._experts[seed]
         cfg = self.config.expert
         folder = expert_dir(self.root, cfg, seed)
-        if (folder / "manifest.json").exists() and not retrain:
-            expert = load_expert(folder, expect=cfg)
-            self.say(f"expert seed {seed}: reusing {folder} (iteration {expert.iteration})")
-        elif not train_missing:
-            raise ModelError(
-                f"no expert for seed {seed} trained with this configuration under {self.root}/models "
-                "(run `fxdelay expert train` with the same options)"
-            )
-        else:
+
+        def build() -> Expert:
             self.say(
                 f"expert seed {seed}: training FQI on {list(cfg.train_years)}, selecting on {cfg.validation_year}"
             )
-            expert = train_expert(
+            return train_expert(
                 cfg,
                 seed,
                 self.market(cfg.train_years),
@@ -121,36 +119,71 @@ class Pipeline:
                 self.root,
                 progress=self.say,
             )
+
+        def load(f: Path, man: dict) -> Expert:
+            expert = load_expert(f, expect=cfg, manifest=man)
+            self.say(f"expert seed {seed}: reusing {f} (iteration {expert.iteration})")
+            return expert
+
+        def missing() -> Expert:
+            raise ModelError(
+                f"no expert for seed {seed} trained with this configuration under {self.root}/models "
+                "(run `fxdelay expert train` with the same options)"
+            )
+
+        if retrain:
+            with stage_lock(folder, self.say):
+                expert = build()
+        else:
+            expert = load_or_build(
+                folder,
+                what=f"expert seed {seed}",
+                load=load,
+                build=build if train_missing else None,
+                say=self.say,
+                hint="run `fxdelay expert train` with the same options to rebuild it",
+                missing=missing,
+            )
         self._experts[seed] = expert
         return expert
 
     def dida(self, seed: int, delay_s: float | None = None, retrain: bool = False) -> DIDARun:
+        """The DIDA run of ``seed`` at ``delay_s``: reused when whole, rebuilt when damaged
+        (one line naming the file), trained when missing; resumed after a kill."""
         cfg = self.config.dida_run(seed, delay_s)
-        run = None if retrain else load_dida_run(cfg, self.root)
-        if run is not None:
+        folder = cfg.folder(self.root)
+        tag = f"DIDA seed {seed} delay {cfg.delay_s:g}s"
+
+        def build() -> DIDARun:
+            expert = self.expert(seed)
+            extra = [
+                y
+                for y in self.store_years()
+                if y not in cfg.expert.train_years and y != cfg.expert.validation_year
+            ]
             self.say(
-                f"DIDA seed {seed} delay {cfg.delay_s:g}s: reusing {run.folder} (iteration {run.selected})"
+                f"{tag}: {cfg.dida.iterations} iterations on "
+                f"{list(cfg.expert.train_years)}, selecting on {cfg.expert.validation_year}"
             )
+            return train_dida_run(
+                cfg,
+                expert,
+                self.market(cfg.expert.train_years),
+                self.market(cfg.expert.validation_year),
+                [self.market(y) for y in extra],
+                self.root,
+                progress=self.say,
+            )
+
+        def load(f: Path, man: dict) -> DIDARun:
+            run = read_dida_run(cfg, f, man)
+            self.say(f"{tag}: reusing {run.folder} (iteration {run.selected})")
             return run
-        expert = self.expert(seed)
-        extra = [
-            y
-            for y in self.store_years()
-            if y not in cfg.expert.train_years and y != cfg.expert.validation_year
-        ]
-        self.say(
-            f"DIDA seed {seed} delay {cfg.delay_s:g}s: {cfg.dida.iterations} iterations on "
-            f"{list(cfg.expert.train_years)}, selecting on {cfg.expert.validation_year}"
-        )
-        return train_dida_run(
-            cfg,
-            expert,
-            self.market(cfg.expert.train_years),
-            self.market(cfg.expert.validation_year),
-            [self.market(y) for y in extra],
-            self.root,
-            progress=self.say,
-        )
+
+        if retrain:
+            with stage_lock(folder, self.say):
+                return build()
+        return load_or_build(folder, what=tag, load=load, build=build, say=self.say)
 
     # -- evaluation ----------------------------------------------------------------------
     def dida_table(self, run: DIDARun, year: int, iteration: int | None = None) -> np.ndarray:

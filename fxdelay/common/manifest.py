@@ -82,7 +82,12 @@ def write_json_atomic(path: Path, payload: Any) -> None:
 
 
 def write_manifest(folder: Path, *, kind: str, config: Any, **extra: Any) -> Path:
-    """Write ``manifest.json`` into ``folder``: kind, config, its hash, versions, time, extras."""
+    """Write ``manifest.json`` into ``folder``: kind, config, its hash, versions, time, extras,
+    and every other file of the folder with its size and SHA-256
+    (:func:`fxdelay.common.integrity.file_records`). Write it last: a stage is finished
+    only when its manifest says so, and a loader checks the files against it."""
+    from fxdelay.common.integrity import file_records
+
     payload = {
         "kind": kind,
         "created_utc": datetime.now(UTC).isoformat(timespec="seconds"),
@@ -90,6 +95,7 @@ def write_manifest(folder: Path, *, kind: str, config: Any, **extra: Any) -> Pat
         "config_hash": config_hash(config),
         "versions": library_versions(),
         **extra,
+        "files": file_records(folder),
     }
     path = folder / "manifest.json"
     write_json_atomic(path, payload)
@@ -97,22 +103,44 @@ def write_manifest(folder: Path, *, kind: str, config: Any, **extra: Any) -> Pat
 
 
 def read_json(path: Path) -> Any:
-    with open(path) as fh:
-        return json.load(fh)
+    """Read a JSON file; a missing, unreadable or invalid one raises
+    :class:`~fxdelay.common.integrity.DamagedFileError` naming it."""
+    from fxdelay.common.integrity import DamagedFileError
+
+    path = Path(path)
+    try:
+        with open(path) as fh:
+            return json.load(fh)
+    except FileNotFoundError:
+        raise DamagedFileError(path, "missing") from None
+    except json.JSONDecodeError as exc:
+        raise DamagedFileError(path, f"not valid JSON at line {exc.lineno}") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise DamagedFileError(path, f"unreadable: {exc}") from None
 
 
 @contextmanager
 def staged_dir(final: Path) -> Iterator[Path]:
     """Build a folder under a temporary name and move it into place only when the block
-    succeeds: a reader sees the old folder or the new one, never half of either."""
+    succeeds: a reader sees the old folder or the new one, never half of either.
+
+    An old folder is first renamed aside (one atomic rename), the new one renamed into
+    place, and only then is the old one deleted: a kill at any instant leaves either
+    the old folder, the new one, or none (which reads as "not built"), plus hidden
+    leftovers that the stage's lock cleans (:func:`fxdelay.common.lock.stage_lock`).
+    """
     final = Path(final)
     final.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(dir=final.parent, prefix=f".{final.name}."))
     try:
         yield tmp
+        old = None
         if final.exists():
-            shutil.rmtree(final)
-        tmp.rename(final)
+            old = Path(tempfile.mkdtemp(dir=final.parent, prefix=f".{final.name}.old-"))
+            os.replace(final, old / final.name)
+        os.replace(tmp, final)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise

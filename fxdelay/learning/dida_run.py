@@ -22,6 +22,7 @@ import xgboost as xgb
 
 from fxdelay.backtest.engine import run_backtest
 from fxdelay.common.errors import ModelError
+from fxdelay.common.integrity import DamagedFileError, check_listed, read_verified
 from fxdelay.common.manifest import (
     config_hash,
     read_json,
@@ -65,40 +66,68 @@ class DIDARunConfig:
 
 @dataclass
 class DIDARun:
-    """A finished DIDA run: per-iteration validation scores and action tables."""
+    """A finished DIDA run: per-iteration validation scores and action tables.
+
+    Its files were checked against the manifest's sizes and hashes when it was loaded
+    (``manifest``); a file that cannot be read later still raises
+    :class:`DamagedFileError` naming it, never a numpy or XGBoost traceback.
+    """
 
     folder: Path
     config: DIDARunConfig
     scores: list[dict]
     selected: int  # 1-based iteration chosen on the validation year
     years: list[int] = field(default_factory=list)
+    manifest: dict = field(default_factory=dict, repr=False)
+
+    def _file(self, name: str) -> Path:
+        if self.manifest:
+            return check_listed(self.folder, self.manifest, name)
+        return self.folder / name
+
+    def _listed(self, name: str) -> bool:
+        if self.manifest:
+            return name in self.manifest.get("files", {})
+        return (self.folder / name).exists()
 
     def tables(self, year: int | str) -> np.ndarray:
         """``(iterations, D, N, 3**n)`` the imitator's table of every iteration on ``year``
         (``"train"`` for the training years)."""
-        path = self.folder / f"tables_{year}.npz"
-        if not path.exists():
+        name = f"tables_{year}.npz"
+        if not self._listed(name):
             raise ModelError(f"DIDA run {self.folder} has no action tables for {year}")
-        with np.load(path) as z:
-            return z["tables"]
+        path = self._file(name)
+        try:
+            with np.load(path) as z:
+                return z["tables"]
+        except (OSError, ValueError, KeyError, EOFError) as exc:
+            raise DamagedFileError(path, f"numpy cannot read it: {exc}") from None
 
     def table(self, year: int | str, iteration: int | None = None) -> np.ndarray:
         return self.tables(year)[(iteration or self.selected) - 1]
 
     def has_year(self, year: int) -> bool:
-        return (self.folder / f"tables_{year}.npz").exists()
+        return self._listed(f"tables_{year}.npz")
 
     def model(self, iteration: int | None = None):
         """The imitator of an iteration (default: the selected one), loaded from disk."""
         k = iteration or self.selected
-        boosted = self.folder / "imitator.ubj"
-        if boosted.exists():
+        if self._listed("imitator.ubj"):
+            path = self._file("imitator.ubj")
             booster = xgb.Booster()
-            booster.load_model(boosted)
+            try:
+                booster.load_model(path)
+            except xgb.core.XGBoostError:
+                raise DamagedFileError(path, "XGBoost cannot read it") from None
             return BoostedPolicy(booster, k * self.config.dida.boosted.rounds)
-        forest = self.folder / "model_selected.joblib"
-        if forest.exists() and k == self.selected:
-            return joblib.load(forest)
+        if self._listed("model_selected.joblib") and k == self.selected:
+            path = self._file("model_selected.joblib")
+            try:
+                return joblib.load(path)
+            except Exception as exc:  # joblib/pickle raise many types on a damaged file
+                raise DamagedFileError(
+                    path, f"joblib cannot read it: {type(exc).__name__}"
+                ) from None
         raise ModelError(f"DIDA run {self.folder} kept no model for iteration {k}")
 
     def predict_year(self, market: Market, iteration: int | None = None) -> np.ndarray:
@@ -107,21 +136,30 @@ class DIDARun:
         return predict_table(self.model(iteration), market.agent_features(), n_pending)
 
 
-def load_dida_run(config: DIDARunConfig, root: Path) -> DIDARun | None:
-    folder = config.folder(root)
-    man_path = folder / "manifest.json"
-    if not man_path.exists():
-        return None
-    man = read_json(man_path)
-    if json.dumps(man["key"], sort_keys=True) != json.dumps(config.key(), sort_keys=True):
+def read_dida_run(config: DIDARunConfig, folder: Path, manifest: dict | None = None) -> DIDARun:
+    """The DIDA run in ``folder``, its files checked against its manifest (pass
+    ``manifest`` when the folder was just verified). Damage raises
+    :class:`DamagedFileError`; a run of another configuration, :class:`ModelError`."""
+    folder = Path(folder)
+    man = manifest if manifest is not None else read_verified(folder, kind="dida")
+    if json.dumps(man.get("key"), sort_keys=True) != json.dumps(config.key(), sort_keys=True):
         raise ModelError(f"the DIDA run in {folder} was trained with a different configuration")
-    return DIDARun(
-        folder,
-        config,
-        read_json(folder / "scores.json"),
-        int(man["selected_iteration"]),
-        man["years"],
-    )
+    try:
+        selected, years = int(man["selected_iteration"]), list(man["years"])
+    except (KeyError, TypeError, ValueError):
+        raise DamagedFileError(
+            folder / "manifest.json", "its run description is malformed"
+        ) from None
+    scores = read_json(check_listed(folder, man, "scores.json"))
+    return DIDARun(folder, config, scores, selected, years, man)
+
+
+def load_dida_run(config: DIDARunConfig, root: Path) -> DIDARun | None:
+    """The finished run of ``config`` under ``root``, or None when none was built."""
+    folder = config.folder(root)
+    if not folder.exists():
+        return None
+    return read_dida_run(config, folder)
 
 
 def train_dida_run(
@@ -211,4 +249,4 @@ def train_dida_run(
             expert_iteration=expert.iteration,
             train_seconds=round(time.perf_counter() - started, 1),
         )
-    return DIDARun(final, config, scores, int(best["iteration"]), sorted(markets))
+    return read_dida_run(config, final)

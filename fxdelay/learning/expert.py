@@ -10,6 +10,7 @@ labels come from the same policy evaluated on the state at the fill instants.
 from __future__ import annotations
 
 import json
+import shutil
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -20,6 +21,14 @@ import xgboost as xgb
 
 from fxdelay.backtest.engine import run_backtest
 from fxdelay.common.errors import ModelError
+from fxdelay.common.integrity import (
+    DamagedFileError,
+    check_file,
+    check_listed,
+    file_record,
+    read_verified,
+)
+from fxdelay.common.lock import resume_path
 from fxdelay.common.manifest import (
     config_hash,
     read_json,
@@ -28,7 +37,7 @@ from fxdelay.common.manifest import (
     write_json_atomic,
     write_manifest,
 )
-from fxdelay.learning.fqi import FQIConfig, QModel, XGBParams, fit_fqi
+from fxdelay.learning.fqi import FQIConfig, FQIResult, QModel, XGBParams, fit_fqi
 from fxdelay.market.config import MarketConfig
 from fxdelay.market.market import Market
 
@@ -59,11 +68,19 @@ class ExpertConfig:
 class Expert:
     """A trained FQI expert: batched greedy actions and Q-values over a whole year."""
 
-    def __init__(self, model: QModel, config: ExpertConfig, seed: int, iteration: int) -> None:
+    def __init__(
+        self,
+        model: QModel,
+        config: ExpertConfig,
+        seed: int,
+        iteration: int,
+        scores: list[dict] | None = None,
+    ) -> None:
         self.model = model
         self.config = config
         self.seed = seed
         self.iteration = iteration
+        self.scores = scores or []  # validation score of every FQI iteration
 
     def q_values(self, features: np.ndarray, cost: np.ndarray, position: int) -> np.ndarray:
         """``Q(s, pos, a)`` in basis points ``(..., 3)`` for actions (-1, 0, +1)."""
@@ -85,14 +102,65 @@ class Expert:
         return self.model.greedy_table(market.undelayed_features(delay), cost[:, :-1])
 
 
-def _save_boosters(folder: Path, models: list[QModel]) -> None:
-    for k, m in enumerate(models, start=1):
+def _booster_name(k: int, ai: int) -> str:
+    return f"iter{k:02d}_a{ai}.ubj"
+
+
+def _save_boosters(folder: Path, models: list[QModel], first: int = 1) -> None:
+    for k, m in enumerate(models, start=first):
         for ai, b in enumerate(m.boosters):
-            b.save_model(folder / f"iter{k:02d}_a{ai}.ubj")
+            b.save_model(folder / _booster_name(k, ai))
+
+
+def _load_booster(path: Path, nthread: int) -> xgb.Booster:
+    b = xgb.Booster()
+    try:
+        b.load_model(path)
+    except xgb.core.XGBoostError:
+        raise DamagedFileError(path, "XGBoost cannot read it") from None
+    b.set_param({"nthread": nthread})
+    return b
 
 
 def expert_dir(root: Path, config: ExpertConfig, seed: int) -> Path:
     return root / "models" / config.folder_name() / f"seed{seed}"
+
+
+_PROGRESS = "progress.json"
+
+
+def _load_checkpoint(
+    ckpt: Path, config: ExpertConfig, seed: int, say: Progress
+) -> tuple[FQIResult | None, list[dict]]:
+    """The finished FQI iterations a killed run left in ``ckpt`` (each iteration's three
+    boosters, checked against the sizes and hashes recorded when it finished)."""
+    if not (ckpt / _PROGRESS).exists():
+        return None, []
+    try:
+        prog = read_json(ckpt / _PROGRESS)
+        if prog.get("key") != json.loads(json.dumps(config.key())) or prog.get("seed") != seed:
+            return None, []
+        history: list[dict] = prog["history"]
+        models: list[QModel] = []
+        for row in history:
+            k = int(row["iteration"])
+            boosters = []
+            for ai in range(3):
+                path = ckpt / _booster_name(k, ai)
+                check_file(path, prog["files"][path.name])
+                boosters.append(_load_booster(path, config.fqi.xgb.nthread))
+            models.append(QModel(boosters, config.fqi.reward_scale))
+    except DamagedFileError as err:
+        say(f"{err.path} is damaged ({err.reason}): not resuming from it, FQI starts over")
+        return None, []
+    except (KeyError, TypeError, ValueError):
+        say(f"{ckpt / _PROGRESS} is malformed: not resuming from it, FQI starts over")
+        return None, []
+    if not models:
+        return None, []
+    scores = [float(r["validation_return_pct"]) for r in history]
+    say(f"expert seed {seed}: resuming FQI after iteration {len(models)} from {ckpt}")
+    return FQIResult(models, scores), history
 
 
 def train_expert(
@@ -104,13 +172,28 @@ def train_expert(
     progress: Progress | None = None,
 ) -> Expert:
     """Fit FQI on ``train``, score every iteration on ``validation`` (undelayed return in %
-    of the invested amount), keep the best; save all of it under ``root``."""
+    of the invested amount), keep the best; save all of it under ``root``.
+
+    Each finished iteration is checkpointed (its boosters, then a progress file naming
+    them with their hashes) in a hidden folder beside the stage; a run killed at any
+    instant resumes after the last finished iteration and ends identical to an
+    uninterrupted one. Callers hold the stage's lock (:func:`fxdelay.common.lock.stage_lock`).
+    """
     say = progress or (lambda _msg: None)
+    final = expert_dir(root, config, seed)
+    ckpt = resume_path(final)
+    start, history = _load_checkpoint(ckpt, config, seed, say)
+    if start is None:
+        shutil.rmtree(ckpt, ignore_errors=True)
+    ckpt.mkdir(parents=True, exist_ok=True)
+    files: dict[str, dict] = {}
+    if start is not None:
+        files = read_json(ckpt / _PROGRESS)["files"]
     ret, cost = train.returns_and_costs(0.0)
     _, vcost = validation.returns_and_costs(0.0)
     vfeat = validation.agent_features()
-    history: list[dict] = []
     started = time.perf_counter()
+    offset = float(history[-1]["elapsed_s"]) if history else 0.0
 
     def score(k: int, model: QModel) -> float:
         table = model.greedy_table(vfeat, vcost[:, :-1])
@@ -120,9 +203,18 @@ def train_expert(
             "validation_return_pct": float(res.stats["Return [%]"]),
             "validation_trades_per_day": float(res.stats["Trades per Day"]),
             "validation_sharpe": float(res.stats["Sharpe Ratio (daily, ann.)"]),
-            "elapsed_s": round(time.perf_counter() - started, 2),
+            "elapsed_s": round(offset + time.perf_counter() - started, 2),
         }
         history.append(row)
+        # checkpoint: the boosters first, then the progress file that vouches for them
+        _save_boosters(ckpt, [model], first=k)
+        for ai in range(3):
+            name = _booster_name(k, ai)
+            files[name] = file_record(ckpt / name)
+        write_json_atomic(
+            ckpt / _PROGRESS,
+            {"key": config.key(), "seed": seed, "history": history, "files": files},
+        )
         say(
             f"expert seed {seed}: FQI iteration {k}/{config.fqi.iterations}: validation "
             f"{row['validation_return_pct']:+.2f} %, {row['validation_trades_per_day']:.1f} trades/day "
@@ -130,9 +222,10 @@ def train_expert(
         )
         return row["validation_return_pct"]
 
-    result = fit_fqi(train.agent_features(), ret, cost, config.fqi, seed=seed, score=score)
+    result = fit_fqi(
+        train.agent_features(), ret, cost, config.fqi, seed=seed, score=score, start=start
+    )
     best = result.best_iteration
-    final = expert_dir(root, config, seed)
     with staged_dir(final) as tmp:
         _save_boosters(tmp, result.models)
         write_json_atomic(tmp / "scores.json", history)
@@ -145,9 +238,10 @@ def train_expert(
             train_days=[str(train.days[0].date()), str(train.days[-1].date())],
             validation_days=[str(validation.days[0].date()), str(validation.days[-1].date())],
             key=config.key(),
-            train_seconds=round(time.perf_counter() - started, 1),
+            train_seconds=history[-1]["elapsed_s"] if history else 0.0,
         )
-    return Expert(result.models[best - 1], config, seed, best)
+    shutil.rmtree(ckpt, ignore_errors=True)
+    return Expert(result.models[best - 1], config, seed, best, history)
 
 
 def _config_from_json(d: dict) -> ExpertConfig:
@@ -162,34 +256,48 @@ def _config_from_json(d: dict) -> ExpertConfig:
 
 
 def load_expert(
-    folder: Path, iteration: int | None = None, expect: ExpertConfig | None = None
+    folder: Path,
+    iteration: int | None = None,
+    expect: ExpertConfig | None = None,
+    manifest: dict | None = None,
 ) -> Expert:
     """Load a saved expert (the selected iteration unless one is named).
 
-    With ``expect``, a model trained on another configuration is refused.
+    Every file is checked against the manifest's sizes and hashes first (pass
+    ``manifest`` when the folder was just verified); damage raises
+    :class:`DamagedFileError` naming the file. With ``expect``, a model trained on
+    another configuration is refused.
     """
     folder = Path(folder)
-    man_path = folder / "manifest.json"
-    if not man_path.exists():
-        raise ModelError(f"no trained expert in {folder} (run `fxdelay expert train`)")
-    man = read_json(man_path)
-    config = _config_from_json(man["config"])
-    if expect is not None and json.dumps(man["key"], sort_keys=True) != json.dumps(
+    if manifest is None:
+        if not folder.exists():
+            raise ModelError(f"no trained expert in {folder} (run `fxdelay expert train`)")
+        manifest = read_verified(folder, kind="fqi-expert")
+    man = manifest
+    try:
+        config = _config_from_json(man["config"])
+        seed = int(man["seed"])
+        selected = int(man["selected_iteration"])
+    except (KeyError, TypeError, ValueError):
+        raise DamagedFileError(folder / "manifest.json", "its configuration is malformed") from None
+    if expect is not None and json.dumps(man.get("key"), sort_keys=True) != json.dumps(
         expect.key(), sort_keys=True
     ):
         raise ModelError(f"the expert in {folder} was trained with a different configuration")
-    k = int(iteration or man["selected_iteration"])
-    boosters = []
-    for ai in range(3):
-        path = folder / f"iter{k:02d}_a{ai}.ubj"
-        if not path.exists():
-            raise ModelError(f"expert model file {path} is missing")
-        b = xgb.Booster()
-        b.load_model(path)
-        b.set_param({"nthread": config.fqi.xgb.nthread})
-        boosters.append(b)
-    return Expert(QModel(boosters, config.fqi.reward_scale), config, int(man["seed"]), k)
+    k = int(iteration or selected)
+    if not 1 <= k <= config.fqi.iterations:
+        raise ModelError(
+            f"the expert in {folder} has FQI iterations 1-{config.fqi.iterations}, not {k}"
+        )
+    boosters = [
+        _load_booster(check_listed(folder, man, _booster_name(k, ai)), config.fqi.xgb.nthread)
+        for ai in range(3)
+    ]
+    scores = read_json(check_listed(folder, man, "scores.json"))
+    return Expert(QModel(boosters, config.fqi.reward_scale), config, seed, k, scores)
 
 
 def expert_scores(folder: Path) -> list[dict]:
-    return read_json(Path(folder) / "scores.json")
+    """The per-iteration validation scores of a saved expert (checked against its manifest)."""
+    folder = Path(folder)
+    return read_json(check_listed(folder, read_verified(folder, kind="fqi-expert"), "scores.json"))

@@ -153,13 +153,19 @@ def fit_fqi(
     seed: int = 0,
     score: Callable[[int, QModel], float] | None = None,
     progress: Callable[[int, float], None] | None = None,
+    start: FQIResult | None = None,
 ) -> FQIResult:
     """Run FQI on one period's arrays.
 
     ``features`` ``(D, N, F)`` are the states at the decisions, ``ret`` ``(D, N)`` the
     mid return of each step, ``cost`` ``(D, N + 1)`` the half-spread cost per unit
     traded at each fill. ``score(k, model)`` (e.g. a validation backtest) is called
-    after every iteration.
+    after every iteration, then ``progress(k, score)`` (where a checkpoint is saved).
+
+    ``start`` resumes from finished iterations (models reloaded from a checkpoint):
+    iteration k depends on the past only through ``Q~_{k-1}``, and each booster is
+    seeded by its parameters alone, so a resumed run ends identical to an
+    uninterrupted one.
     """
     d, n, f = features.shape
     if ret.shape != (d, n) or cost.shape != (d, n + 1):
@@ -167,10 +173,10 @@ def fit_fqi(
     x = np.ascontiguousarray(features.reshape(-1, f), dtype=np.float32)
     dm = xgb.QuantileDMatrix(x, label=np.zeros(len(x), np.float32), max_bin=config.xgb.max_bin)
     params = config.xgb.booster_params(seed)
-    models: list[QModel] = []
-    scores: list[float] = []
-    q_prev: np.ndarray | None = None
-    for k in range(1, config.iterations + 1):
+    models: list[QModel] = list(start.models) if start else []
+    scores: list[float] = list(start.scores) if start else []
+    q_prev: np.ndarray | None = models[-1].q_tilde(x).reshape(d, n, 3) if models else None
+    for k in range(len(models) + 1, config.iterations + 1):
         y = fqi_targets(q_prev, ret, cost, config.gamma, config.reward_scale)
         boosters = []
         for ai in range(3):

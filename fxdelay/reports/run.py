@@ -1,7 +1,9 @@
 """Write ``reports/<year>/`` for a backtested year, and read it back for notebooks.
 
-Everything is written into a temporary folder and moved into place at the end, so
-an interrupted run never leaves half a report.
+Everything is written into a temporary folder and moved into place at the end, under
+the folder's lock, so an interrupted run never leaves half a report and two runs
+writing the same report take turns (the second says it waits). The manifest lists
+every file with its size and SHA-256, as a model folder's does.
 """
 
 from __future__ import annotations
@@ -16,8 +18,8 @@ import pandas as pd
 
 from fxdelay.backtest.engine import rollout
 from fxdelay.common.errors import ModelError
+from fxdelay.common.lock import stage_lock
 from fxdelay.common.manifest import read_json, staged_dir, write_json_atomic, write_manifest
-from fxdelay.learning.expert import expert_dir, expert_scores
 from fxdelay.reports.heatmap import plot_policy_heatmap
 from fxdelay.reports.plots import plot_equity, plot_iteration_scores, plot_latency
 
@@ -175,7 +177,7 @@ def _html(
 def write_year_report(pipe: Pipeline, yr: YearResults, out: Path, command: str = "") -> Path:
     """Write the report folder for ``yr`` to ``out`` (replacing it whole)."""
     out = Path(out)
-    with staged_dir(out) as tmp:
+    with stage_lock(out, pipe.say), staged_dir(out) as tmp:
         (tmp / "minutes").mkdir()
         (tmp / "heatmaps").mkdir()
         for key, res in yr.results.items():
@@ -204,10 +206,7 @@ def write_year_report(pipe: Pipeline, yr: YearResults, out: Path, command: str =
             figures["dida_validation"],
             {f"seed {s}": r.selected for s, r in yr.runs.items()},
         )
-        ex_scores = {
-            f"seed {s}": pd.DataFrame(expert_scores(expert_dir(pipe.root, yr.config.expert, s)))
-            for s in yr.experts
-        }
+        ex_scores = {f"seed {s}": pd.DataFrame(e.scores) for s, e in yr.experts.items()}
         figures["expert_validation"] = tmp / "expert_validation.png"
         plot_iteration_scores(
             ex_scores,
@@ -270,15 +269,23 @@ class LoadedReport:
 
 
 def load_report(folder: str | Path) -> LoadedReport:
+    """A finished report folder, its files checked against its manifest first."""
     from fxdelay.common.errors import DataError
+    from fxdelay.common.integrity import DamagedFileError, read_verified
 
     folder = Path(folder)
-    if not (folder / "manifest.json").exists():
+    if not folder.is_dir():
         raise DataError(f"{folder} holds no fxdelay report (run `fxdelay backtest --year ...`)")
+    try:
+        man = read_verified(folder, kind="year-report")
+    except DamagedFileError as err:
+        raise err.with_hint(
+            "run the `fxdelay backtest` that wrote it again to rewrite the report"
+        ) from None
     daily = pd.read_csv(folder / "daily_returns.csv", index_col=0, parse_dates=True)
     return LoadedReport(
         folder,
-        read_json(folder / "manifest.json"),
+        man,
         pd.read_csv(folder / "stats.csv", index_col=0),
         daily,
         pd.read_csv(folder / "dida_validation.csv"),

@@ -1,0 +1,168 @@
+"""Integrity of staged folders: what each file should be, checked before it is trusted.
+
+A stage folder (an expert, a DIDA run, a report) is written under a temporary name and
+moved into place whole (:func:`fxdelay.common.manifest.staged_dir`); its
+``manifest.json`` is written last and lists every other file with its size and
+SHA-256 (:func:`file_records`). A disk that filled up, a copy that was interrupted or
+a file edited by hand then shows up as a mismatch on load (:func:`read_verified`),
+named in one sentence, instead of as a traceback from deep inside XGBoost or numpy.
+
+Hashing choice: files up to :data:`FULL_HASH_BYTES` (64 MiB; every model, table and
+score file fxdelay writes today is far below) are hashed whole. Larger files (memory
+maps, big forests) are checked by their exact size plus the SHA-256 of their first
+:data:`PREFIX_HASH_BYTES` (16 MiB): truncation and a damaged head are caught at a
+bounded cost, a flipped byte deep inside a huge file is not. The record says which
+(``"hashed_bytes"``), so a reader never guesses.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+from typing import Any
+
+from fxdelay.common.errors import ModelError
+
+FULL_HASH_BYTES = 64 * 2**20
+PREFIX_HASH_BYTES = 16 * 2**20
+MANIFEST = "manifest.json"
+_CHUNK = 2**20
+
+
+class DamagedFileError(ModelError):
+    """A file of a finished stage is missing, unreadable or not what its manifest says.
+
+    ``path`` names the file; ``reason`` says what is wrong with it in a few words.
+    A caller that can rebuild the stage does so; one that cannot turns it into one
+    sentence (the CLI's exit 2).
+    """
+
+    def __init__(self, path: Path, reason: str, hint: str = "") -> None:
+        self.path = Path(path)
+        self.reason = reason
+        self.hint = hint
+        super().__init__(f"{self.path} is damaged ({reason}){'; ' + hint if hint else ''}")
+
+    def with_hint(self, hint: str) -> DamagedFileError:
+        return DamagedFileError(self.path, self.reason, hint)
+
+
+def _sha256(path: Path, limit: int | None) -> str:
+    h = hashlib.sha256()
+    left = limit
+    with open(path, "rb") as fh:
+        while left is None or left > 0:
+            chunk = fh.read(_CHUNK if left is None else min(_CHUNK, left))
+            if not chunk:
+                break
+            h.update(chunk)
+            if left is not None:
+                left -= len(chunk)
+    return h.hexdigest()
+
+
+def file_record(path: Path) -> dict[str, Any]:
+    """Size and SHA-256 of one file (of its first 16 MiB when it is over 64 MiB)."""
+    size = Path(path).stat().st_size
+    hashed = size if size <= FULL_HASH_BYTES else PREFIX_HASH_BYTES
+    return {"size": size, "sha256": _sha256(path, hashed), "hashed_bytes": hashed}
+
+
+def _listed(folder: Path) -> list[Path]:
+    """Every file of a stage folder except its manifest and hidden entries (locks, temps)."""
+    out = []
+    for p in sorted(folder.rglob("*")):
+        rel = p.relative_to(folder)
+        if any(part.startswith(".") for part in rel.parts) or rel.as_posix() == MANIFEST:
+            continue
+        if p.is_file():
+            out.append(p)
+    return out
+
+
+def file_records(folder: Path) -> dict[str, dict[str, Any]]:
+    """``{relative posix path: record}`` for every file in ``folder`` but the manifest."""
+    folder = Path(folder)
+    return {p.relative_to(folder).as_posix(): file_record(p) for p in _listed(folder)}
+
+
+def check_file(path: Path, record: dict[str, Any]) -> None:
+    """Raise :class:`DamagedFileError` unless ``path`` matches its ``record``."""
+    path = Path(path)
+    try:
+        size = path.stat().st_size
+    except FileNotFoundError:
+        raise DamagedFileError(path, "missing") from None
+    except OSError as exc:
+        raise DamagedFileError(path, f"unreadable: {exc.strerror or exc}") from None
+    if size != record["size"]:
+        raise DamagedFileError(path, f"{size} bytes where {record['size']} were written")
+    try:
+        digest = _sha256(path, int(record.get("hashed_bytes", size)))
+    except OSError as exc:
+        raise DamagedFileError(path, f"unreadable: {exc.strerror or exc}") from None
+    if digest != record["sha256"]:
+        raise DamagedFileError(path, "its SHA-256 differs from the one written")
+
+
+def read_manifest(folder: Path) -> dict[str, Any]:
+    """The manifest of a finished stage folder, or :class:`DamagedFileError` naming it
+    when it is missing, unreadable, not JSON or lists no files."""
+    path = Path(folder) / MANIFEST
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        raise DamagedFileError(path, "missing") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise DamagedFileError(path, f"unreadable: {exc}") from None
+    try:
+        man = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise DamagedFileError(path, f"not valid JSON at line {exc.lineno}") from None
+    if not isinstance(man, dict) or not isinstance(man.get("files"), dict):
+        raise DamagedFileError(path, "it lists no files with their checksums")
+    return man
+
+
+def read_verified(folder: Path, kind: str | None = None) -> dict[str, Any]:
+    """Read a stage folder's manifest and check every file it lists; return the manifest.
+
+    Raises :class:`DamagedFileError` for the first file (the manifest included) that is
+    missing, unreadable or differs in size or hash, and for a manifest of another kind.
+    """
+    folder = Path(folder)
+    man = read_manifest(folder)
+    if kind is not None and man.get("kind") != kind:
+        raise DamagedFileError(
+            folder / MANIFEST, f"it describes a {man.get('kind')!r} stage, not a {kind!r} one"
+        )
+    for rel, record in man["files"].items():
+        try:
+            check_file(folder / rel, record)
+        except (KeyError, TypeError, ValueError):
+            raise DamagedFileError(folder / MANIFEST, f"its record of {rel} is malformed") from None
+    return man
+
+
+def check_listed(folder: Path, man: dict[str, Any], name: str) -> Path:
+    """The path of ``name`` in a verified folder; :class:`DamagedFileError` if the
+    manifest does not list it (a file that appeared after the stage finished is not
+    trusted)."""
+    path = Path(folder) / name
+    if name not in man.get("files", {}):
+        raise DamagedFileError(path, "not listed in the stage's manifest")
+    return path
+
+
+__all__ = [
+    "FULL_HASH_BYTES",
+    "PREFIX_HASH_BYTES",
+    "DamagedFileError",
+    "check_file",
+    "check_listed",
+    "file_record",
+    "file_records",
+    "read_manifest",
+    "read_verified",
+]
