@@ -1,21 +1,30 @@
-"""Speed of the market-data store: import rows/s and load_bars time.
+"""Speed of the market-data store: import rows/s, load_bars time, data info time.
 
-Run: ``python benchmarks/bench_data.py`` (needs ../shared/data/eurusd/raw). Imports
-into a temporary store, so ./data is not touched.
+Run: ``python benchmarks/bench_data.py`` (needs ../shared/data/eurusd/raw and
+../shared/data/eurusd/ticks). Imports into temporary stores, so ./data is not
+touched. Targets (issue 12; printed, never asserted): import >= 1M rows/s for a
+HistData year, load_bars one year <= 50 ms, ``fxdelay data info`` on the four years
+< 1 s. Best of a few runs: on a shared machine single runs swing by 2x.
 """
 
 from __future__ import annotations
 
+import subprocess
 import sys
 import tempfile
+import zipfile
 from pathlib import Path
 
 from timing import timed
 
-from fxdelay.data import import_files, load_bars
+from fxdelay.data import import_files, load_bars, load_ticks, store_info
 
-RAW = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "eurusd" / "raw"
+ROOT = Path(__file__).resolve().parents[1]
+SHARED = ROOT.parent / "shared" / "data" / "eurusd"
+RAW = SHARED / "raw"
+TICKS = SHARED / "ticks" / "dukascopy"
 PREPARED = RAW / "rleydev__euro-macromechanica-backtest-data" / "prepared"
+ZIP2019 = RAW / "shengsheng555__FFML" / "HISTDATA_COM_ASCII_EURUSD_M12019.zip"
 SERIES = [
     PREPARED,
     RAW / "shengsheng555__FFML",
@@ -26,37 +35,59 @@ SERIES = [
 ]
 
 
-def bench_import(label: str, paths: list[Path]) -> None:
-    with tempfile.TemporaryDirectory() as d:
-        dt, r = timed(lambda: import_files(paths, data_dir=d))
-        rows = sum(f.rows + f.duplicates + len(f.dropped) for f in r.files)
-        print(f"import {label:<34} {rows:>9,} rows  {dt:6.2f} s  {rows / dt:>10,.0f} rows/s")
+def bench_import(label: str, paths: list[Path], repeat: int = 3) -> None:
+    def once():
+        with tempfile.TemporaryDirectory() as d:
+            return import_files(paths, data_dir=d)
+
+    dt, r = timed(once, repeat=repeat)
+    rows = sum(f.rows + f.duplicates + len(f.dropped) for f in r.files)
+    rows += sum(f.rows for f in r.tick_files)
+    print(f"import {label:<38} {rows:>9,} rows  {dt:6.3f} s  {rows / dt:>12,.0f} rows/s")
 
 
 def main() -> int:
     if not RAW.is_dir():
         print(f"needs the real data in {RAW}", file=sys.stderr)
         return 1
-    bench_import(
-        "2019 HistData zip", [RAW / "shengsheng555__FFML" / "HISTDATA_COM_ASCII_EURUSD_M12019.zip"]
-    )
+    bench_import("HistData year 2019 (.zip)", [ZIP2019])
+    with tempfile.TemporaryDirectory() as tmp:
+        with zipfile.ZipFile(ZIP2019) as zf:
+            member = next(m for m in zf.namelist() if m.endswith(".csv"))
+            csv = Path(zf.extract(member, tmp))
+        bench_import("HistData year 2019 (extracted .csv)", [csv])
     bench_import("2018 EMM quarters (4 x .csv.gz)", sorted((PREPARED / "2018").glob("*.csv.gz")))
+    if TICKS.is_dir():
+        ticks = sorted(TICKS.rglob("*h_ticks.bi5"))
+        bench_import(f"Dukascopy ticks ({len(ticks)} hour .bi5)", ticks)
     with tempfile.TemporaryDirectory() as d:
         dt, r = timed(lambda: import_files(SERIES, data_dir=d))
         rows = sum(f.rows + f.duplicates for f in r.files)
         print(
-            f"import {'full series (27 files)':<34} {rows:>9,} rows  {dt:6.2f} s  {rows / dt:>10,.0f} rows/s"
+            f"import {'full series (27 files)':<38} {rows:>9,} rows  {dt:6.3f} s  "
+            f"{rows / dt:>12,.0f} rows/s"
         )
         dt, _ = timed(lambda: import_files(SERIES, data_dir=d))
-        print(f"re-import full series (no change)         {dt:6.2f} s")
-        dt, df = timed(lambda: load_bars(years=2019, data_dir=d), repeat=5)
-        print(f"load_bars one year (2019)     {len(df):>9,} bars  {dt * 1000:7.1f} ms")
+        print(f"re-import full series (no change)              {dt:6.3f} s")
+        dt, df = timed(lambda: load_bars(years=2019, data_dir=d), repeat=7)
+        print(
+            f"load_bars one year (2019)     {len(df):>9,} bars  {dt * 1000:7.1f} ms  (target <= 50)"
+        )
         dt, df = timed(lambda: load_bars(years=range(2016, 2020), data_dir=d), repeat=5)
         print(f"load_bars four years          {len(df):>9,} bars  {dt * 1000:7.1f} ms")
         dt, df = timed(
             lambda: load_bars(start="2019-06-01", end="2019-07-01", data_dir=d), repeat=5
         )
         print(f"load_bars one month           {len(df):>9,} bars  {dt * 1000:7.1f} ms")
+        dt, info = timed(lambda: store_info(data_dir=d), repeat=5)
+        print(f"store_info four years         {info.total:>9,} bars  {dt * 1000:7.1f} ms")
+        cmd = [sys.executable, "-m", "fxdelay", "data", "info", "--data-dir", d]
+        dt, _ = timed(lambda: subprocess.run(cmd, capture_output=True, check=True), repeat=3)
+        print(f"`fxdelay data info` four years (process)    {dt:6.3f} s  (target < 1)")
+        if TICKS.is_dir():
+            import_files([TICKS], data_dir=d)
+            dt, t = timed(lambda: load_ticks(data_dir=d), repeat=5)
+            print(f"load_ticks two days          {len(t):>9,} ticks {dt * 1000:7.1f} ms")
     return 0
 
 

@@ -21,6 +21,10 @@ import pytest
 #                       ``data_dir=`` to fxdelay.data.load_bars / store_info, or as
 #                       --data-dir / $FXDELAY_DATA to the CLI. Do not write to it.
 #   eurusd_store_copy   A private copy of that store (function scope) a test may change.
+#   eurusd_ticks        Path of ../shared/data/eurusd/ticks/dukascopy (two days of real
+#                       Dukascopy .bi5 ticks and candles, 2019-02-04/05), or skip.
+#   tick_store          Data dir of a store holding only those two days (ticks and the
+#                       feed's minute candles as bars), imported once (about 1 s).
 #
 # ``series_paths(raw)`` lists the inputs of the series import (the EMM prepared folder,
 # the FFML yearly zips and the HistData monthly files), the same as the documented
@@ -29,6 +33,8 @@ import pytest
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared"
 EURUSD_RAW = SHARED / "data" / "eurusd" / "raw"
+EURUSD_TICKS = SHARED / "data" / "eurusd" / "ticks" / "dukascopy"
+TICK_COUNT = 266_219  # ticks in EURUSD_TICKS (its SOURCES.md)
 
 # distinct bars per UTC year of the 2016-2019 series (raw/SOURCES.md)
 EURUSD_YEAR_BARS = {2016: 372_679, 2017: 371_635, 2018: 372_607, 2019: 372_470}
@@ -43,17 +49,18 @@ SERIES_DIRS = (
 )
 
 
-def require_shared() -> Path:
-    """The raw EUR-USD folder, or skip (fail on CI) when ../shared is absent."""
-    if not EURUSD_RAW.is_dir():
+def require_shared(path: Path | None = None) -> Path:
+    """The raw EUR-USD folder (or ``path``), or skip (fail on CI) when ../shared is absent."""
+    path = EURUSD_RAW if path is None else path
+    if not path.is_dir():
         msg = (
-            f"../shared (real EUR-USD data) is absent: expected {EURUSD_RAW}; "
+            f"../shared (real EUR-USD data) is absent: expected {path}; "
             "the data tests need the research data beside the repository"
         )
         if os.environ.get("CI") == "true":
             pytest.fail(msg)
         pytest.skip(msg)
-    return EURUSD_RAW
+    return path
 
 
 def series_paths(raw: Path) -> list[Path]:
@@ -79,6 +86,20 @@ def eurusd_store_copy(eurusd_store: Path, tmp_path: Path) -> Path:
     dest = tmp_path / "store"
     shutil.copytree(eurusd_store, dest)
     return dest
+
+
+@pytest.fixture(scope="session")
+def eurusd_ticks() -> Path:
+    return require_shared(EURUSD_TICKS)
+
+
+@pytest.fixture(scope="session")
+def tick_store(eurusd_ticks: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    from fxdelay.data import import_files
+
+    data_dir = tmp_path_factory.mktemp("tick_store")
+    import_files([eurusd_ticks], symbol="EURUSD", data_dir=data_dir)
+    return data_dir
 
 
 # ============================ end of section fxdelay.data ============================

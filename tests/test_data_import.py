@@ -70,8 +70,14 @@ def test_reimport_changes_nothing(eurusd_store_copy: Path, eurusd_raw: Path) -> 
 
 def test_gap_reports_skipped_with_note(eurusd_raw: Path, tmp_path: Path) -> None:
     src = eurusd_raw / "rleydev__euro-macromechanica-backtest-data/source_data"
-    r = import_files([src], data_dir=tmp_path)
-    assert r.files == [] and len(r.skipped) == 2
+    # alone they hold no bars: files were given but none could be read is an error
+    with pytest.raises(DataError, match="none of the 2 file.*gap report"):
+        import_files([src], data_dir=tmp_path)
+    assert not (tmp_path / "bars").exists()
+    bars = tmp_path / "b.csv"
+    bars.write_text("20190102 050000;1.1;1.1;1.1;1.1;0\n")
+    r = import_files([src, bars], data_dir=tmp_path)
+    assert len(r.files) == 1 and len(r.skipped) == 2
     assert all("gap report" in s.reason for s in r.skipped)
     assert "skipped" in r.summary()
 

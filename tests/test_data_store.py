@@ -12,7 +12,8 @@ import pyarrow.parquet as pq
 import pytest
 
 from fxdelay.common.errors import DataError
-from fxdelay.data import available_years, import_files, load_bars, store
+from fxdelay.data import available_years, import_files, journal, load_bars
+from fxdelay.data import importer as store_importer
 from fxdelay.data.store import partition_path, recover
 
 
@@ -166,7 +167,7 @@ def test_failure_during_final_moves_rolls_back(
         + ascii_rows("2020-01-02 10:00", 10),
     )
     before = digest(two_year_store)
-    real = store._replace
+    real = journal._replace
     calls = []
 
     def flaky(src: Path, dst: Path) -> None:
@@ -175,21 +176,21 @@ def test_failure_during_final_moves_rolls_back(
             raise OSError("disk full (simulated)")
         real(src, dst)
 
-    monkeypatch.setattr(store, "_replace", flaky)
+    monkeypatch.setattr(journal, "_replace", flaky)
     with pytest.raises(OSError, match="simulated"):
         import_files([f], data_dir=two_year_store)
     assert len(calls) == 2
     assert digest(two_year_store) == before  # byte for byte, no staging or journal left
-    assert not list((two_year_store / "bars").glob(".staging-*"))
+    assert not list(two_year_store.glob(".staging-*"))
     assert not partition_path("EURUSD", 2020, two_year_store).parent.exists()
-    monkeypatch.setattr(store, "_replace", real)
+    monkeypatch.setattr(journal, "_replace", real)
     r = import_files([f], data_dir=two_year_store)
     assert r.added == {2018: 10, 2019: 10, 2020: 10}
 
 
 def test_journal_of_killed_import_is_rolled_back(two_year_store: Path, tmp_path: Path) -> None:
     # simulate a process killed after moving the 2019 file aside and placing a new one
-    root = two_year_store / "bars"
+    root = two_year_store  # the journal lives at the data dir, paths relative to it
     final = partition_path("EURUSD", 2019, two_year_store)
     before = digest(two_year_store)
     backup = final.with_name(".bars.parquet.dead.bak")
@@ -217,7 +218,7 @@ def test_journal_of_killed_import_is_rolled_back(two_year_store: Path, tmp_path:
 
 def test_committed_journal_is_rolled_forward(two_year_store: Path) -> None:
     # killed after the last move but before cleaning up: keep the new files
-    root = two_year_store / "bars"
+    root = two_year_store
     final = partition_path("EURUSD", 2019, two_year_store)
     backup = final.with_name(".bars.parquet.old.bak")
     backup.write_bytes(b"old")
@@ -252,17 +253,17 @@ def test_failure_while_staging_leaves_store_unchanged(
             raise OSError("no space left (simulated)")
         return real(*args, **kwargs)
 
-    monkeypatch.setattr(store.pq, "write_table", failing)
+    monkeypatch.setattr(store_importer.pq, "write_table", failing)
     with pytest.raises(OSError, match="simulated"):
         import_files([f], data_dir=two_year_store)
     assert digest(two_year_store) == before
-    assert not list((two_year_store / "bars").glob(".staging-*"))
+    assert not list(two_year_store.glob(".staging-*"))
 
 
 def test_concurrent_import_is_refused(two_year_store: Path, tmp_path: Path) -> None:
     import fcntl
 
-    root = two_year_store / "bars"
+    root = two_year_store
     f = write(tmp_path / "c.csv", ascii_rows("2019-03-04 10:00", 3))
     with open(root / ".lock", "a+") as fh:
         fcntl.flock(fh, fcntl.LOCK_EX)

@@ -8,6 +8,7 @@ import sys
 
 from fxdelay.common.errors import DataError
 from fxdelay.common.manifest import to_jsonable
+from fxdelay.data.formats import FORMATS
 
 DATA_HELP = """\
 The market-data store: one-minute EUR-USD (and other pairs') bid bars in UTC, kept as
@@ -15,8 +16,9 @@ Parquet under DATA_DIR/bars/symbol=SYMBOL/year=YYYY/bars.parquet.
 DATA_DIR is --data-dir, else $FXDELAY_DATA, else ./data.
 
   import    validate files (HistData ASCII/MetaTrader .csv/.zip, EMM .csv.gz, any
-            headered CSV with --format csv) and merge them into the store
-  info      bar counts per year and month, first/last bar, gaps
+            headered CSV with --format csv, Dukascopy .bi5 ticks and minute candles)
+            and merge them into the store
+  info      bar counts per year and month, first/last bar, gaps, tick coverage
   download  fetch HistData.com yearly zips and import them
 
 Example: fxdelay data import raw/prepared raw/HISTDATA_COM_ASCII_EURUSD_M12019.zip
@@ -26,13 +28,19 @@ IMPORT_HELP = """\
 Validate minute-bar files and merge them into the store, all or nothing: if any file
 fails, the store is left exactly as it was.
 
-PATH may be files or folders (searched recursively for .csv, .txt, .gz, .zip, .tsv).
-Formats recognised by content (--format auto, the default):
+PATH may be files or folders (searched recursively for .csv, .txt, .gz, .zip, .tsv, .bi5).
+Formats recognised by extension or content (--format auto, the default):
   histdata-ascii  YYYYMMDD HHMMSS;open;high;low;close;volume  (.csv, or HistData's .zip)
   histdata-mt     YYYY.MM.DD,HH:MM,open,high,low,close,volume
                   both on HistData's clock, EST without DST = fixed UTC-05:00
   emm             header datetime;open;high;low;close;volume, UTC (.csv.gz)
-HistData's .txt gap reports are skipped with a note.
+  dukascopy       Dukascopy's .bi5 (LZMA, big-endian records) in its folder layout
+                  SYMBOL/YYYY/MM/DD/ with a zero-based month: HHh_ticks.bi5 become
+                  ticks (bid, ask; DATA_DIR/ticks/), BID_candles_min_1.bi5 bars
+                  (an ASK_candles_min_1.bi5 beside it gives the spread); hour and
+                  day candles are skipped with a note
+HistData's .txt gap reports are skipped with a note. Files given of which none holds
+bars or ticks is an error (exit 2).
 Any other headered CSV: --format csv --tz ZONE, with columns found by name
 (time/datetime or date+time, open, high, low, close, ask_open..ask_close, spread)
 or mapped with --column FIELD=HEADER.
@@ -42,7 +50,8 @@ bar for a minute already present is an error naming both sources. Each file is
 checked: parseable rows, finite positive prices, low <= min(open, close),
 high >= max(open, close), whole minutes, ask >= bid, time order (a newest-first file
 is read reversed; exact repeats are dropped), and a plausible clock (weekly open near
-Sunday 22:00 UTC, no bars on Saturday UTC)."""
+Sunday 22:00 UTC, no bars on Saturday UTC). Tick files: whole LZMA stream, whole
+20-byte records, ask >= bid, time never running backwards."""
 
 IMPORT_EPILOG = """\
 examples:
@@ -60,9 +69,10 @@ examples:
 
 INFO_HELP = """\
 Show what the store holds for a symbol: bars per UTC year and month, the first and last
-bar, whether a spread column exists, and every pause between bars longer than
---gap-minutes that is not the weekend closure (Friday ~22:00 to Sunday ~22:00 UTC).
-A complete HistData year has about 371,000-373,000 bars."""
+bar, whether a spread column exists, every pause between bars longer than
+--gap-minutes that is not the weekend closure (Friday ~22:00 to Sunday ~22:00 UTC), and
+the ticks per UTC day with their median spread. A complete HistData year has about
+371,000-373,000 bars. Answers from the summaries the import stored in each file."""
 
 DOWNLOAD_HELP = """\
 Download HistData.com's free one-minute bid bars (ASCII yearly zips; EST, converted to
@@ -103,8 +113,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     imp.add_argument(
         "--format",
         default="auto",
-        choices=["auto", "histdata-ascii", "histdata-mt", "emm", "csv"],
-        help="file format (default: auto, recognised by content)",
+        choices=list(FORMATS),
+        help="file format (default: auto, recognised by extension and content)",
     )
     imp.add_argument(
         "--tz",
@@ -252,6 +262,15 @@ def _cmd_info(args: argparse.Namespace) -> int:
                 for g in info.gaps
             ],
             "sources": info.sources,
+            "ticks": None
+            if info.ticks is None
+            else {
+                "total": info.ticks.total,
+                "first": info.ticks.first.isoformat(),
+                "last": info.ticks.last.isoformat(),
+                "median_spread": info.ticks.median_spread,
+                "days": {f"{d:%Y-%m-%d}": n for d, n in info.ticks.days.items()},
+            },
         }
         print(json.dumps(to_jsonable(payload), indent=2))
     else:

@@ -30,7 +30,9 @@ Pipeline: `data import` real minute bars -> `expert train` (FQI + XGBoost, undel
 whole job once the data are imported."""
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The parser; with ``only``, just that subcommand is registered, so that
+    ``fxdelay data info`` does not pay for importing XGBoost, torch and the rest."""
     parser = argparse.ArgumentParser(
         prog="fxdelay",
         description=DESCRIPTION,
@@ -38,7 +40,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"fxdelay {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for name in _COMMANDS:
+    for name in _COMMANDS if only is None else (only,):
         try:
             module = importlib.import_module(f"fxdelay.cli.{name}")
         except ModuleNotFoundError as exc:
@@ -53,7 +55,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     os.environ.setdefault(
         "OMP_WAIT_POLICY", "passive"
     )  # DESIGN.md §6: spin-waits starve a 2-core box
-    parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser(argv[0] if argv and argv[0] in _COMMANDS else None)
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help()

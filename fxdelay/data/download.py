@@ -24,7 +24,8 @@ from pathlib import Path
 
 from fxdelay.common.errors import DownloadError
 from fxdelay.common.paths import data_dir as _data_dir
-from fxdelay.data.store import ImportReport, _symbol, import_files
+from fxdelay.data.importer import ImportReport, import_files
+from fxdelay.data.layout import normalize_symbol as _symbol
 
 HISTDATA_URL = "https://www.histdata.com"
 PAGE_PATH = "/download-free-forex-historical-data/?/ascii/1-minute-bar-quotes/{pair}/{year}"

@@ -13,6 +13,9 @@ exactly repeat a bar already read (dropped as an identical duplicate); a
 different bar for a minute already read is a conflict, an earlier new minute is
 "timestamps run backwards". Both are errors naming file and lines.
 
+Tick rules (:func:`check_ticks`, a failing tick refuses its file): finite positive
+bid and ask, ask not below bid, time never running backwards.
+
 Clock rule (:func:`check_clock`): the forex week opens Sunday 21:00-22:00 UTC and
 closes Friday 21:00-22:00 UTC, whatever the daylight-saving season. For a file
 that spans at least one weekend (a pause of 24 h to 4 days that contains a
@@ -32,7 +35,7 @@ import numpy as np
 import pandas as pd
 
 from fxdelay.common.errors import DataError
-from fxdelay.data.formats import PRICE_FIELDS, ParsedFile
+from fxdelay.data.formats import PRICE_FIELDS, ParsedFile, TickFile
 
 MAX_LISTED = 5
 
@@ -56,6 +59,8 @@ def _fmt_rows(rows: list[tuple[int, str]]) -> str:
 
 def _row_failures(f: pd.DataFrame) -> pd.Series:
     """Reason per row ('' when the row passes)."""
+    if _rows_pass(f):
+        return pd.Series("", index=f.index, dtype=object)
     reason = pd.Series("", index=f.index, dtype=object)
 
     def mark(mask: np.ndarray | pd.Series, text: str) -> None:
@@ -85,6 +90,44 @@ def _row_failures(f: pd.DataFrame) -> pd.Series:
     return reason
 
 
+def _rows_pass(f: pd.DataFrame) -> bool:
+    """Every row passes every row rule (the common case, checked without building
+    a reason per row)."""
+    o, h, lo, c = (f[k].to_numpy() for k in PRICE_FIELDS)
+    with np.errstate(invalid="ignore"):
+        ok = np.isfinite(o) & np.isfinite(h) & np.isfinite(lo) & np.isfinite(c)
+        ok &= (o > 0) & (h > 0) & (lo > 0) & (c > 0)
+        ok &= (lo <= np.minimum(o, c)) & (h >= np.maximum(o, c)) & (lo <= h)
+        ns = pd.DatetimeIndex(f["time"]).as_unit("ns").asi8
+        ok &= ns % 60_000_000_000 == 0
+        for side in ("open", "close"):
+            ask = f"ask_{side}"
+            if ask in f:
+                a = f[ask].to_numpy()
+                ok &= np.isfinite(a) & (a > 0) & (a >= f[side].to_numpy())
+        if "spread" in f:
+            s = f["spread"].to_numpy()
+            ok &= np.isfinite(s) & (s >= 0)
+    return bool(ok.all())
+
+
+def _duplicates(ns: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(repeats the first row of its minute exactly, repeats an earlier row's minute),
+    both in file order; a sort instead of hashing five float columns."""
+    order = np.argsort(ns, kind="stable")
+    s = ns[order]
+    same = np.zeros(len(s), bool)
+    same[1:] = s[1:] == s[:-1]
+    starts = np.flatnonzero(~same)
+    ref = np.empty(len(ns), np.int64)
+    ref[order] = order[starts[np.cumsum(~same) - 1]]
+    time_dup = np.zeros(len(ns), bool)
+    time_dup[order] = same
+    a, b = values, values[ref]
+    equal = ((a == b) | (np.isnan(a) & np.isnan(b))).all(axis=1)
+    return time_dup & equal, time_dup
+
+
 def clean_file(parsed: ParsedFile, drop_bad_rows: bool = False) -> FileCheck:
     """Validate ``parsed.frame`` in place: sort ascending, drop identical duplicates.
 
@@ -112,6 +155,10 @@ def clean_file(parsed: ParsedFile, drop_bad_rows: bool = False) -> FileCheck:
 
     ns = pd.DatetimeIndex(f["time"]).as_unit("ns").asi8
     steps = np.diff(ns)
+    if (steps > 0).all():  # strictly ascending: no repeats, nothing out of order
+        check_clock(f["time"], name)
+        parsed.frame = f.reset_index(drop=True)
+        return check
     if len(steps) and (steps < 0).sum() > len(steps) / 2:
         f = f.iloc[::-1]
         ns = ns[::-1]
@@ -120,8 +167,7 @@ def clean_file(parsed: ParsedFile, drop_bad_rows: bool = False) -> FileCheck:
 
     key = ["time", *PRICE_FIELDS]
     extra = [c for c in ("spread", "ask_open", "ask_close") if c in f]
-    exact_dup = f.duplicated(subset=key + extra, keep="first").to_numpy()
-    time_dup = f.duplicated(subset=["time"], keep="first").to_numpy()
+    exact_dup, time_dup = _duplicates(ns, f[key[1:] + extra].to_numpy(np.float64))
     conflict = time_dup & ~exact_dup
     prev_max = np.maximum.accumulate(ns)
     backwards = np.zeros(len(ns), dtype=bool)
@@ -223,3 +269,35 @@ def check_clock(times: pd.Series, name: str) -> None:
 
 _SUNDAY = pd.Timestamp("2024-01-07")  # any Sunday
 _FRIDAY = pd.Timestamp("2024-01-05")
+
+
+def _tick_time(ns: int) -> str:
+    return f"{pd.Timestamp(int(ns), tz='UTC'):%Y-%m-%d %H:%M:%S.%f}"[:-3]
+
+
+def check_ticks(ticks: TickFile) -> None:
+    """Refuse a tick file with a bad price, an ask below the bid or time running backwards,
+    in one sentence naming the file, the first failing record and how many fail."""
+    name = str(ticks.path)
+    t, bid, ask = ticks.time, ticks.bid, ticks.ask
+
+    def refuse(mask: np.ndarray, what) -> None:
+        if mask.any():
+            k = int(np.argmax(mask))
+            more = int(mask.sum()) - 1
+            extra = f" (and {more} more)" if more else ""
+            raise DataError(f"{name}: {what(k)} at record {k + 1}{extra}; the file is damaged")
+
+    refuse(
+        ~(np.isfinite(bid) & np.isfinite(ask) & (bid > 0) & (ask > 0)),
+        lambda k: f"non-finite or non-positive price (bid {bid[k]}, ask {ask[k]})",
+    )
+    refuse(
+        ask < bid,
+        lambda k: f"ask below bid ({_tick_time(t[k])} UTC: bid {bid[k]:.5f}, ask {ask[k]:.5f})",
+    )
+    back = np.zeros(len(t), bool)
+    back[1:] = t[1:] < t[:-1]
+    refuse(
+        back, lambda k: f"time runs backwards ({_tick_time(t[k])} UTC after {_tick_time(t[k - 1])})"
+    )

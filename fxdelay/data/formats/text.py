@@ -1,4 +1,4 @@
-"""Readers of minute-bar files: HistData ASCII / MetaTrader, EMM prepared, headered CSV.
+"""Readers of minute-bar text files: HistData ASCII / MetaTrader, EMM prepared, headered CSV.
 
 Every reader turns one file into a :class:`ParsedFile`: a DataFrame with a UTC
 ``time`` (bar open), bid ``open/high/low/close`` (float64), optional ``spread``
@@ -26,7 +26,7 @@ import pyarrow.csv as pacsv
 
 from fxdelay.common.errors import DataError
 
-FORMATS = ("auto", "histdata-ascii", "histdata-mt", "emm", "csv")
+TEXT_FORMATS = ("auto", "histdata-ascii", "histdata-mt", "emm", "csv")
 PRICE_FIELDS = ("open", "high", "low", "close")
 ASK_FIELDS = ("ask_open", "ask_high", "ask_low", "ask_close")
 MAPPABLE = ("time", "date", *PRICE_FIELDS, *ASK_FIELDS, "spread")
@@ -244,6 +244,62 @@ def detect_format(first_line: str) -> str | None:
 
 
 # --------------------------------------------------------------------------- reading
+
+
+def _read_fixed_fast(
+    label: str, path: Path, fmt: str, tz: str, spec: _Fixed, data: bytes
+) -> ParsedFile | None:
+    """The common case at pyarrow's speed: a fixed-format file in which every row parses.
+
+    Prices are read as float64 directly (pyarrow rounds correctly, as the string path
+    does) and times parsed in one call. Returns None at the first sign of anything
+    unusual (a blank line, a malformed row, an unparseable field), and the careful
+    string path then reads the file again to name every bad line.
+    """
+    if data.startswith(b"\xef\xbb\xbf"):
+        data = data[3:]
+    body = data.lstrip(b"\r\n")
+    if len(body) != len(data) or b"\n\n" in data or b"\n\r\n" in data:
+        return None
+    names = list(spec.names)
+    try:
+        table = pacsv.read_csv(
+            pa.BufferReader(data),
+            read_options=pacsv.ReadOptions(
+                column_names=names, skip_rows=spec.header, use_threads=True, block_size=1 << 22
+            ),
+            parse_options=pacsv.ParseOptions(delimiter=spec.sep),
+            convert_options=pacsv.ConvertOptions(
+                column_types={
+                    **{n: pa.string() for n in spec.time_cols},
+                    **{k: pa.float64() for k in PRICE_FIELDS},
+                },
+                include_columns=[*spec.time_cols, *PRICE_FIELDS],
+                strings_can_be_null=False,
+            ),
+        )
+    except pa.ArrowInvalid:
+        return None
+    if any(table[k].null_count for k in PRICE_FIELDS):
+        return None
+    if len(spec.time_cols) == 2:
+        tstr = pc.binary_join_element_wise(table[spec.time_cols[0]], table[spec.time_cols[1]], " ")
+    else:
+        tstr = table[spec.time_cols[0]]
+    local = pc.strptime(tstr, format=spec.time_format, unit="s", error_is_null=True)
+    if local.null_count:
+        return None
+    time_ns = _to_utc(local.combine_chunks(), tz, f"{path}")
+    n = table.num_rows
+    frame = pd.DataFrame(
+        {
+            "time": pd.DatetimeIndex(time_ns.view("datetime64[ns]")).tz_localize("UTC"),
+            **{k: table[k].to_numpy() for k in PRICE_FIELDS},
+            "line": np.arange(spec.header + 1, spec.header + 1 + n, dtype=np.int64),
+        },
+        copy=False,
+    )
+    return ParsedFile(source=label, path=path, format=fmt, tz=tz, frame=frame, rows_read=n)
 
 
 def _read_strings(
@@ -467,8 +523,8 @@ def read_file(
     content; a HistData gap report (``.txt``) is returned as :class:`Skipped`. Anything
     else needs ``fmt="csv"`` and ``csv_options`` (timezone, column mapping).
     """
-    if fmt not in FORMATS:
-        raise DataError(f"unknown format {fmt!r}; use one of {', '.join(FORMATS)}")
+    if fmt not in TEXT_FORMATS:
+        raise DataError(f"unknown text format {fmt!r}; use one of {', '.join(TEXT_FORMATS)}")
     opts = csv_options or CsvOptions()
     label, data = _open_bytes(path)
     if is_gap_report(data):
@@ -487,6 +543,9 @@ def read_file(
     if fmt in _FIXED:
         spec = _FIXED[fmt]
         tz = opts.tz or spec.tz
+        fast = _read_fixed_fast(label, path, fmt, tz, spec, data)
+        if fast is not None:
+            return fast
         try:
             table, lines, bad, blanks = _read_strings(data, spec.sep, list(spec.names), spec.header)
         except DataError as exc:
