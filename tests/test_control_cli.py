@@ -1,82 +1,76 @@
-"""``fxdelay control ...`` end to end on the tiny linear-Gaussian task; error exits."""
+"""``fxdelay control ...`` end to end on the tiny linear-Gaussian task; help; error exits."""
 
 from __future__ import annotations
 
+import csv
 import json
 from pathlib import Path
 
 import pytest
 
-from fxdelay.cli.main import main
+from fxdelay.cli.main import build_parser, main
 
 
 def _run(args: list[str]) -> int:
     return main(["control", *args])
 
 
+TINY = ["--iterations", "2", "--steps-per-iter", "400", "--n-envs", "4", "--eval-episodes", "2"]
+
+
 def test_dida_command_writes_results_and_plot(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     rc = _run(
-        [
-            "dida",
-            "--env",
-            "LinearGaussian",
-            "--delay",
-            "2",
-            "--iterations",
-            "2",
-            "--steps-per-iter",
-            "400",
-            "--n-envs",
-            "4",
-            "--seeds",
-            "0",
-            "1",
-            "--eval-steps",
-            "400",
-            "--reports-dir",
-            str(tmp_path),
-        ]
+        ["dida", "--env", "LinearGaussian", "--delay", "2", "--seeds", "0", "1", *TINY]
+        + ["--reports-dir", str(tmp_path)]
     )
     assert rc == 0
     folder = tmp_path / "control" / "dida" / "LinearGaussian-d2"
-    for name in (
-        "results.json",
-        "curves.csv",
-        "manifest.json",
-        "returns_vs_steps.png",
-        "dida_seed1.pt",
-    ):
+    for name in ("results.json", "curves.csv", "manifest.json", "returns_vs_steps.png"):
         assert (folder / name).exists(), name
     res = json.loads((folder / "results.json").read_text())
-    assert len(res["dida"]["0"]) == 2 and len(res["summary"]["dida_final"]) == 2
+    dida = res["methods"]["dida"]
+    assert dida["seeds"] == [0, 1] and len(dida["curves"][0]) == 2
+    assert res["summary"]["dida"]["final"]["n"] == 2
+    assert len(res["references"]["random"]) == 2
+    trial = tmp_path / "control/dida/trials/LinearGaussian-d2/dida/seed1"
+    assert (trial / "policy.pt").exists() and (trial / "checkpoint.pt").exists()
+    rows = list(csv.DictReader(open(tmp_path / "control/dida/summary.csv")))
+    assert {r["method"] for r in rows} == {"dida"} and len(rows) == 2
     assert "DIDA" in capsys.readouterr().out
 
 
 def test_delay_sweep_and_noise_commands(tmp_path: Path) -> None:
-    common = [
-        "--iterations",
-        "1",
-        "--steps-per-iter",
-        "200",
-        "--n-envs",
-        "2",
-        "--seeds",
-        "0",
-        "--eval-steps",
-        "200",
-        "--reports-dir",
-        str(tmp_path),
-    ]
+    common = ["--iterations", "1", *TINY[2:], "--seeds", "0", "--reports-dir", str(tmp_path)]
     assert _run(["delay-sweep", "--env", "LinearGaussian", "--delays", "0", "2", *common]) == 0
-    sweep = json.loads((tmp_path / "control/delay-sweep/LinearGaussian/results.json").read_text())
-    assert [r["delay"] for r in sweep["results"]] == [0, 2]
-    assert (tmp_path / "control/delay-sweep/LinearGaussian/return_vs_delay.png").exists()
-    assert (
-        _run(["noise", "--env", "LinearGaussian", "--noises", "beta82", "triangular", *common]) == 0
-    )
-    assert (tmp_path / "control/noise/LinearGaussian-d5/noises.png").exists()
+    root = tmp_path / "control/delay-sweep"
+    assert (root / "LinearGaussian-d0/results.json").exists()
+    assert (root / "LinearGaussian-d2/results.json").exists()
+    assert (root / "LinearGaussian-return_vs_delay.png").exists()
+    noises = ["--noises", "beta82", "triangular"]
+    assert _run(["noise", "--env", "LinearGaussian", *noises, *common]) == 0
+    assert (tmp_path / "control/noise/LinearGaussian-noises.png").exists()
+
+
+def _options(parser) -> list:
+    """Every option action of every (sub)parser below ``parser``."""
+    out = []
+    for action in parser._actions:
+        if action.option_strings and action.dest != "help":
+            out.append((parser.prog, action))
+        choices = getattr(action, "choices", None)
+        if isinstance(choices, dict):
+            for sub in choices.values():
+                out += _options(sub)
+    return out
+
+
+def test_every_control_option_has_help_text() -> None:
+    parser = build_parser()
+    control = next(a.choices["control"] for a in parser._actions if isinstance(a.choices, dict))
+    missing = [f"{prog} {a.option_strings[0]}" for prog, a in _options(control) if not a.help]
+    assert missing == []
 
 
 @pytest.mark.parametrize(
@@ -85,12 +79,16 @@ def test_delay_sweep_and_noise_commands(tmp_path: Path) -> None:
         ["dida", "--env", "LinearGaussian", "--baselines", "x-sac", "--iterations", "1"],
         ["dida", "--env", "NoSuchEnv-v0", "--iterations", "1"],
         ["dida", "--env", "LinearGaussian", "--delay", "2.5", "--iterations", "1"],
+        ["dida", "--env", "LinearGaussian", "--eval-episodes", "0"],
         ["noise", "--env", "LinearGaussian", "--noises", "cauchy"],
+        ["sweep", "--envs", "LinearGaussian", "--runner", "sequential", "--address", "auto"],
     ],
-    ids=["bad-baseline", "bad-env", "fractional-delay", "bad-noise"],
+    ids=["bad-baseline", "bad-env", "fractional-delay", "no-episodes", "bad-noise", "address"],
 )
 def test_user_errors_exit_2(
     args: list[str], tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     assert _run([*args, "--reports-dir", str(tmp_path)]) == 2
-    assert capsys.readouterr().err.startswith("fxdelay: error:")
+    err = capsys.readouterr().err
+    assert err.startswith("fxdelay: error:") and "Traceback" not in err
+    assert not (tmp_path / "control" / "dida" / "LinearGaussian-d2p5").exists()

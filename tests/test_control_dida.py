@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
@@ -31,19 +33,24 @@ def test_ring_buffer_keeps_the_newest_rows() -> None:
 
 
 def test_beta_routine_and_defaults() -> None:
-    cfg = DIDAConfig().resolved("Pendulum-v1")
+    cfg = DIDAConfig.for_task("Pendulum-v1")
     assert [cfg.beta(i) for i in range(4)] == [1.0, 0.0, 0.0, 0.0]
-    assert cfg.n_iterations == 245 and cfg.net_arch == (100, 100, 10)
-    mj = DIDAConfig().resolved("HalfCheetah-v5")
-    assert mj.n_iterations == 400 and mj.net_arch == (100, 100, 100, 10)
+    assert cfg.iterations == 245 and cfg.net_arch == (100, 100, 10)
+    mj = DIDAConfig.for_task("HalfCheetah-v5", iterations=None, epochs=2)
+    assert mj.iterations == 400 and mj.net_arch == (100, 100, 100, 10) and mj.epochs == 2
+    # batch 256 with the learning rate scaled linearly from the paper's 64 / 1e-3
     assert (cfg.learning_rate, cfg.batch_size, cfg.steps_per_iter, cfg.buffer_iterations) == (
-        1e-3,
-        64,
+        4e-3,
+        256,
         10_000,
         10,
     )
-    with pytest.raises(ConfigError):
-        DIDAConfig(betas=(1.5,)).resolved("Pendulum-v1")
+    assert cfg.eval_episodes == 10
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        cfg.epochs = 1.0  # type: ignore[misc]
+    for bad in ({"betas": (1.5,)}, {"iterations": 0}, {"eval_episodes": 0}, {"learning_rate": 0}):
+        with pytest.raises(ConfigError):
+            DIDAConfig.for_task("Pendulum-v1", **bad)
 
 
 class CartPoleExpert:
@@ -56,7 +63,7 @@ class CartPoleExpert:
 def test_dida_with_discrete_actions_learns_the_expert() -> None:
     task = TaskSpec("CartPole-v1", delay=1, episode_length=200)
     cfg = DIDAConfig(
-        n_iterations=4, steps_per_iter=2_000, net_arch=(32, 32), n_envs=4, eval_steps=1_000
+        iterations=4, steps_per_iter=2_000, net_arch=(32, 32), n_envs=4, eval_episodes=5
     )
     algo = DIDA(task, CartPoleExpert(), cfg)
     res = algo.learn()
@@ -82,7 +89,7 @@ def test_collect_labels_with_the_true_state() -> None:
     algo = DIDA(
         TaskSpec("Pendulum-v1", delay=3),
         rec,
-        DIDAConfig(n_iterations=1, steps_per_iter=40, n_envs=4),
+        DIDAConfig(iterations=1, steps_per_iter=40, n_envs=4),
     )
     algo.collect(beta=1.0)
     true = np.concatenate(rec.seen)[:40]
@@ -95,6 +102,25 @@ def test_collect_labels_with_the_true_state() -> None:
 def test_dida_pendulum_reaches_the_expert() -> None:
     experts_available()
     expert = load_expert("Pendulum-v1", ExpertSpec())
-    cfg = DIDAConfig(n_iterations=10, steps_per_iter=5_000)
+    cfg = DIDAConfig.for_task("Pendulum-v1", iterations=10, steps_per_iter=5_000)
     res = DIDA(TaskSpec("Pendulum-v1", delay=5), expert, cfg).learn()
     assert res.best_score > -300
+
+
+def test_eval_every_scores_only_due_iterations_and_the_last() -> None:
+    task = TaskSpec("CartPole-v1", delay=1, episode_length=50)
+    cfg = DIDAConfig(
+        iterations=5, steps_per_iter=200, net_arch=(8,), n_envs=4, eval_episodes=2, eval_every=2
+    )
+    res = DIDA(task, CartPoleExpert(), cfg).learn()
+    assert [h.score is not None for h in res.history] == [False, True, False, True, True]
+    assert [h.iteration for h in res.tested] == [2, 4, 5]
+    assert all(len(h.scores) == 2 for h in res.tested)
+
+
+def test_fast_expert_matches_sb3_predict() -> None:
+    root = experts_available()
+    expert = load_expert("Pendulum-v1", ExpertSpec(), experts_root=root)
+    obs = np.random.default_rng(0).normal(size=(13, 3)).astype(np.float32)
+    slow = expert.model.predict(obs, deterministic=True)[0]
+    assert np.allclose(expert.predict_batch(obs), slow, atol=1e-6)

@@ -74,12 +74,17 @@ def test_pendulum_expert_scores_and_naive_gap() -> None:
     # SOURCES.md: about -170 undelayed, about -720 under a 5-step delay
     assert np.mean(s["undelayed"]) > -300
     assert np.mean(s["naive"]) < np.mean(s["undelayed"]) - 200
+    # random torques are far worse than either (the floor of the normalised score)
+    assert np.mean(s["random"]) < np.mean(s["naive"])
 
 
 def test_train_expert_writes_model_and_scores(tmp_path: Path) -> None:
-    folder = train_expert(
-        ExpertTrainConfig("Pendulum-v1", steps=200, learning_starts=100), reports_root=tmp_path
+    trained = train_expert(
+        ExpertTrainConfig("Pendulum-v1", steps=200, learning_starts=100, eval_episodes=2),
+        reports_root=tmp_path,
     )
+    folder = Path(trained.source)
     assert (folder / "model.zip").exists() and (folder / "manifest.json").exists()
     expert = load_expert("Pendulum-v1", ExpertSpec("trained", seed=0), reports_root=tmp_path)
     assert expert.training_steps == 200
+    assert expert.measured_return == pytest.approx(trained.measured_return)

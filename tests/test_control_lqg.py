@@ -22,7 +22,7 @@ def _one_thread() -> None:
 def test_dida_reaches_the_optimal_delayed_reward(delay: int) -> None:
     task = TaskSpec(LQG_ID, delay=delay, episode_length=HORIZON)
     cfg = DIDAConfig(
-        n_iterations=6, steps_per_iter=3_000, net_arch=(), fit="lstsq", n_envs=8, eval_steps=20_000
+        iterations=6, steps_per_iter=3_000, net_arch=(), fit="lstsq", n_envs=8, eval_episodes=100
     )
     result = DIDA(task, LinearGaussianExpert(), cfg).learn()
     per_step = result.final_score / HORIZON
@@ -50,7 +50,7 @@ def test_undelayed_expert_earns_nothing_lost() -> None:
 def test_neural_dida_beats_naive_on_lqg() -> None:
     task = TaskSpec(LQG_ID, delay=2, episode_length=HORIZON)
     cfg = DIDAConfig(
-        n_iterations=4, steps_per_iter=2_000, net_arch=(32,), n_envs=8, eval_steps=4_000, epochs=4
+        iterations=4, steps_per_iter=2_000, net_arch=(32,), n_envs=8, eval_episodes=20, epochs=4
     )
     result = DIDA(task, LinearGaussianExpert(), cfg).learn()
     naive = evaluate(

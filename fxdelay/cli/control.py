@@ -1,33 +1,70 @@
-"""``fxdelay control ...``: DIDA on Pendulum and MuJoCo tasks, experts and delayed baselines."""
+"""``fxdelay control ...``: parse options into a sweep config, run it, print the summary.
+
+Every experiment command (``expert eval``, ``dida``, ``baseline``, ``delay-sweep``,
+``noise``, ``sweep``) is a :class:`~fxdelay.control.experiments.SweepConfig` run by
+:func:`~fxdelay.control.experiments.run_sweep` on a runner from :mod:`fxdelay.runners`.
+"""
 
 from __future__ import annotations
 
 import argparse
-import os
 import sys
+from pathlib import Path
 from typing import Any
 
 from fxdelay.common.errors import ConfigError
 
 HELP = """\
 DIDA on control tasks (Pendulum-v1, HalfCheetah-v5, Swimmer-v5, Walker2d-v5, Reacher-v5,
-LinearGaussian). Results go to reports/control/<experiment>/<tag>/ (JSON, CSV, manifest, PNG).
+LinearGaussian). Each experiment is a grid of (task, delay, method, seed) trials; every
+trial checkpoints, so rerunning an interrupted command resumes it. Results go to
+reports/control/<command>/<task>/ (results.json, curves.csv, PNG, manifest.json).
 
   expert train   train an undelayed SAC expert (Reacher has no pretrained agent)
-  expert eval    measure an expert undelayed and acting naively under the delay
+  expert eval    measure an expert undelayed, naive under the delay, and random actions
   dida           DIDA (+ optional baselines) at one delay: return vs environment steps
   baseline       one delayed baseline (m-sac, a-sac, m-trpo, a-trpo) on its own
   delay-sweep    final DIDA return vs delay
-  noise          the stochastic-Pendulum action noises at one delay"""
+  noise          the stochastic-Pendulum action noises at one delay
+  sweep          any grid of envs x delays x methods x seeds, on Ray when installed"""
 
 
 def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument(
-        "--experts-dir", help="pretrained agents (default $FXDELAY_EXPERTS or ../shared/experts)"
+        "--experts-dir",
+        help="pretrained agents folder (default $FXDELAY_EXPERTS or ../shared/experts)",
     )
     p.add_argument("--reports-dir", help="output root (default $FXDELAY_REPORTS or ./reports)")
     p.add_argument(
-        "--threads", type=int, default=1, help="torch threads (default 1: the box is shared)"
+        "--threads",
+        type=int,
+        default=1,
+        help="torch threads of this process (default 1: the box is shared); Ray trials use 1",
+    )
+
+
+def _runner_args(p: argparse.ArgumentParser, default: str) -> None:
+    from fxdelay.runners import RUNNERS
+
+    p.add_argument(
+        "--runner",
+        choices=RUNNERS,
+        default=default,
+        help=f"how the trials run: sequential (in process), ray (one Ray task per trial, "
+        f"1 CPU each), auto (ray if installed) (default {default})",
+    )
+    p.add_argument(
+        "--address",
+        help="join an existing Ray cluster: 'auto' or HOST:PORT (default: start a local instance)",
+    )
+    p.add_argument(
+        "--num-cpus",
+        type=int,
+        help="CPUs of the local Ray instance, i.e. trials at once (default: all cores)",
+    )
+    p.add_argument(
+        "--out",
+        help="folder of this experiment (default <reports-dir>/control/<command>)",
     )
 
 
@@ -35,7 +72,8 @@ def _expert_args(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--expert",
         choices=("zoo", "trained"),
-        help="zoo: pretrained RL-Zoo agent; trained: `expert train` output (default: zoo, Reacher trained)",
+        help="zoo: pretrained RL-Zoo agent; trained: `expert train` output "
+        "(default: zoo, except Reacher: trained)",
     )
     p.add_argument("--algo", choices=("sac", "tqc"), default="sac", help="zoo agent (default sac)")
     p.add_argument(
@@ -43,17 +81,70 @@ def _expert_args(p: argparse.ArgumentParser) -> None:
     )
 
 
-def _dida_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--iterations", type=int, help="DIDA iterations (default: paper's, 245 / 400)")
-    p.add_argument("--steps-per-iter", type=int, default=10_000, help="transitions per iteration")
+def _eval_args(p: argparse.ArgumentParser, seeds: list[int]) -> None:
     p.add_argument(
-        "--buffer-iterations", type=int, default=10, help="iterations kept in the buffer"
+        "--seeds",
+        type=int,
+        nargs="+",
+        default=seeds,
+        help=f"run seeds; each has its own held-out test reset seeds (default {seeds})",
     )
-    p.add_argument("--epochs", type=float, default=4.0, help="passes over the buffer per iteration")
-    p.add_argument("--n-envs", type=int, default=10, help="environments stepped in lock-step")
-    p.add_argument("--eval-steps", type=int, default=1_000, help="test steps per iteration")
-    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
-    p.add_argument("--episode-length", type=int, help="default 200 (Pendulum), 500 (MuJoCo)")
+    p.add_argument(
+        "--eval-episodes",
+        type=int,
+        default=10,
+        help="test episodes per score, on held-out reset seeds (default 10)",
+    )
+    p.add_argument(
+        "--episode-length",
+        type=int,
+        help="episode length in steps (default 200 for Pendulum, 1000 for MuJoCo)",
+    )
+
+
+def _dida_args(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("DIDA")
+    g.add_argument("--iterations", type=int, help="DIDA iterations (default: paper's, 245 / 400)")
+    g.add_argument(
+        "--steps-per-iter", type=int, help="transitions collected per iteration (default 10000)"
+    )
+    g.add_argument(
+        "--buffer-iterations", type=int, help="iterations kept in the buffer (default 10)"
+    )
+    g.add_argument("--epochs", type=float, help="passes over the buffer per iteration (default 4)")
+    g.add_argument("--batch-size", type=int, help="minibatch rows (default 256; the paper's is 64)")
+    g.add_argument(
+        "--lr", type=float, help="Adam learning rate (default 4e-3 with batch 256; paper 1e-3 / 64)"
+    )
+    g.add_argument(
+        "--n-envs", type=int, help="envs stepped in lock-step (default 50 Pendulum, 10 MuJoCo)"
+    )
+    g.add_argument(
+        "--eval-every", type=int, help="test every this many iterations, and the last (default 1)"
+    )
+
+
+def _baseline_args(p: argparse.ArgumentParser, steps_flag: str = "--baseline-steps") -> None:
+    g = p.add_argument_group("baselines")
+    g.add_argument(
+        steps_flag,
+        dest="baseline_steps",
+        type=int,
+        default=20_000,
+        help="environment steps each baseline trains for (default 20000)",
+    )
+    g.add_argument(
+        "--baseline-eval-every",
+        type=int,
+        default=2_000,
+        help="test a baseline every this many steps (default 2000)",
+    )
+    g.add_argument(
+        "--baseline-checkpoint-every",
+        type=int,
+        default=10_000,
+        help="checkpoint a baseline every this many steps (default 10000)",
+    )
 
 
 def register(subparsers: Any) -> None:
@@ -68,61 +159,104 @@ def register(subparsers: Any) -> None:
     ex = sub.add_parser("expert", help="train or measure an undelayed expert")
     exs = ex.add_subparsers(dest="expert_command", metavar="ACTION")
     tr = exs.add_parser("train", help="train SAC on the undelayed env")
-    tr.add_argument("--env", required=True)
-    tr.add_argument("--steps", type=int, default=30_000)
-    tr.add_argument("--seed", type=int, default=0)
+    tr.add_argument("--env", required=True, help="Gymnasium env id, e.g. Reacher-v5")
+    tr.add_argument("--steps", type=int, default=30_000, help="SAC training steps (default 30000)")
+    tr.add_argument("--seed", type=int, default=0, help="SAC seed (default 0)")
+    tr.add_argument(
+        "--eval-episodes", type=int, default=10, help="test episodes of the score (default 10)"
+    )
     _common(tr)
     tr.set_defaults(func=_expert_train)
-    ev = exs.add_parser("eval", help="expert undelayed and naive under the delay")
-    ev.add_argument("--env", required=True)
-    ev.add_argument("--delay", type=float, default=5.0)
-    ev.add_argument("--seeds", type=int, nargs="+", default=[0])
-    ev.add_argument("--episode-length", type=int)
-    ev.add_argument("--eval-steps", type=int, default=1_000)
+    ev = exs.add_parser("eval", help="expert undelayed, naive under the delay, and random")
+    ev.add_argument("--env", required=True, help="Gymnasium env id")
+    ev.add_argument("--delay", type=float, default=5.0, help="delay in steps (default 5)")
+    _eval_args(ev, [0])
     _expert_args(ev)
+    _runner_args(ev, "sequential")
     _common(ev)
-    ev.set_defaults(func=_expert_eval)
+    ev.set_defaults(func=_run, command="experts-eval", methods=())
     ex.set_defaults(func=lambda a: _missing(ex))
 
     d = sub.add_parser("dida", help="DIDA (+ baselines) at one delay")
-    d.add_argument("--env", default="Pendulum-v1")
-    d.add_argument("--delay", type=float, default=5.0)
-    d.add_argument("--noise", help="action noise (see `noise --help`)")
-    d.add_argument("--baselines", nargs="*", default=[], help="m-sac a-sac m-trpo a-trpo")
-    d.add_argument("--baseline-steps", type=int, default=20_000)
-    d.add_argument("--baseline-eval-every", type=int, default=2_000)
+    d.add_argument("--env", default="Pendulum-v1", help="Gymnasium env id (default Pendulum-v1)")
+    d.add_argument("--delay", type=float, default=5.0, help="delay in steps (default 5)")
+    d.add_argument("--noise", help="action noise on the env (see `noise --help`; default none)")
+    d.add_argument(
+        "--baselines",
+        nargs="*",
+        default=[],
+        help="baselines trained next to DIDA: m-sac a-sac m-trpo a-trpo (default none)",
+    )
+    _eval_args(d, [0, 1, 2])
     _dida_args(d)
+    _baseline_args(d)
     _expert_args(d)
+    _runner_args(d, "sequential")
     _common(d)
-    d.set_defaults(func=_dida)
+    d.set_defaults(func=_run, command="dida")
 
     b = sub.add_parser("baseline", help="one delayed baseline trained on the delayed env")
-    b.add_argument("--name", required=True, choices=("m-sac", "a-sac", "m-trpo", "a-trpo"))
-    b.add_argument("--env", default="Pendulum-v1")
-    b.add_argument("--delay", type=float, default=5.0)
-    b.add_argument("--steps", type=int, default=20_000)
-    b.add_argument("--eval-every", type=int, default=2_000)
-    b.add_argument("--seeds", type=int, nargs="+", default=[0])
-    b.add_argument("--episode-length", type=int)
+    b.add_argument(
+        "--name", required=True, choices=("m-sac", "a-sac", "m-trpo", "a-trpo"), help="baseline"
+    )
+    b.add_argument("--env", default="Pendulum-v1", help="Gymnasium env id (default Pendulum-v1)")
+    b.add_argument("--delay", type=float, default=5.0, help="delay in steps (default 5)")
+    _eval_args(b, [0])
+    _baseline_args(b, "--steps")
+    _runner_args(b, "sequential")
     _common(b)
-    b.set_defaults(func=_baseline)
+    b.set_defaults(func=_run, command="baselines")
 
     s = sub.add_parser("delay-sweep", help="final DIDA return vs delay")
-    s.add_argument("--env", default="Pendulum-v1")
-    s.add_argument("--delays", type=float, nargs="+", default=[0, 2, 5, 10, 15])
+    s.add_argument("--env", default="Pendulum-v1", help="Gymnasium env id (default Pendulum-v1)")
+    s.add_argument(
+        "--delays",
+        type=float,
+        nargs="+",
+        default=[0, 2, 5, 10, 15],
+        help="delays in steps (default 0 2 5 10 15)",
+    )
+    _eval_args(s, [0, 1, 2])
     _dida_args(s)
     _expert_args(s)
+    _runner_args(s, "sequential")
     _common(s)
-    s.set_defaults(func=_sweep)
+    s.set_defaults(func=_run, command="delay-sweep", methods=("dida",))
 
     n = sub.add_parser("noise", help="stochastic Pendulum: DIDA under each action noise")
-    n.add_argument("--env", default="Pendulum-v1")
-    n.add_argument("--delay", type=float, default=5.0)
-    n.add_argument("--noises", nargs="+", help="default: all of them")
+    n.add_argument("--env", default="Pendulum-v1", help="Gymnasium env id (default Pendulum-v1)")
+    n.add_argument("--delay", type=float, default=5.0, help="delay in steps (default 5)")
+    n.add_argument("--noises", nargs="+", help="noise names (default: all of them)")
+    _eval_args(n, [0, 1, 2])
     _dida_args(n)
     _expert_args(n)
+    _runner_args(n, "sequential")
     _common(n)
-    n.set_defaults(func=_noise)
+    n.set_defaults(func=_run, command="noise", methods=("dida",))
+
+    w = sub.add_parser(
+        "sweep", help="a grid of envs x delays x methods x seeds (Ray tasks when installed)"
+    )
+    w.add_argument(
+        "--envs", nargs="+", default=["Pendulum-v1"], help="Gymnasium env ids (default Pendulum-v1)"
+    )
+    w.add_argument(
+        "--delays", type=float, nargs="+", default=[5.0], help="delays in steps (default 5)"
+    )
+    w.add_argument(
+        "--methods",
+        nargs="+",
+        default=["dida"],
+        help="dida and/or m-sac a-sac m-trpo a-trpo (default dida)",
+    )
+    w.add_argument("--noise", help="action noise on every env (default none)")
+    _eval_args(w, [0, 1, 2])
+    _dida_args(w)
+    _baseline_args(w)
+    _expert_args(w)
+    _runner_args(w, "auto")
+    _common(w)
+    w.set_defaults(func=_run, command="sweep")
     p.set_defaults(func=lambda a: _missing(p))
 
 
@@ -131,186 +265,139 @@ def _missing(parser: argparse.ArgumentParser) -> int:
     return 1
 
 
-def _setup(args: argparse.Namespace) -> None:
+def _log(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+def _threads(args: argparse.Namespace) -> None:
     import torch
 
     if args.threads < 1:
         raise ConfigError("--threads must be >= 1")
     torch.set_num_threads(args.threads)
-    if args.experts_dir:
-        os.environ["FXDELAY_EXPERTS"] = args.experts_dir
-    if args.reports_dir:
-        os.environ["FXDELAY_REPORTS"] = args.reports_dir
-
-
-def _log(msg: str) -> None:
-    print(msg, file=sys.stderr, flush=True)
 
 
 def _spec(args: argparse.Namespace) -> Any:
     from fxdelay.control.experts import ExpertSpec
 
-    if args.expert is None:
+    if getattr(args, "expert", None) is None:
         return None
     return ExpertSpec(kind=args.expert, algo=args.algo, seed=args.expert_seed)
 
 
-def _dida_config(args: argparse.Namespace) -> Any:
-    from fxdelay.control.dida import DIDAConfig
-
-    return DIDAConfig(
-        n_iterations=args.iterations,
-        steps_per_iter=args.steps_per_iter,
-        buffer_iterations=args.buffer_iterations,
-        epochs=args.epochs,
-        n_envs=args.n_envs,
-        eval_steps=args.eval_steps,
-    )
-
-
-def _expert_train(args: argparse.Namespace) -> int:
-    _setup(args)
-    from fxdelay.common.manifest import read_json
-    from fxdelay.control.experts import ExpertTrainConfig, train_expert
-
-    folder = train_expert(ExpertTrainConfig(env_id=args.env, steps=args.steps, seed=args.seed))
-    meta = read_json(folder / "expert.json")
-    print(f"{args.env}: SAC {args.steps} steps, mean return {meta['mean_return']:.1f} -> {folder}")
-    return 0
-
-
-def _expert_eval(args: argparse.Namespace) -> int:
-    _setup(args)
-    import numpy as np
-
-    from fxdelay.common.manifest import write_json_atomic, write_manifest
-    from fxdelay.common.paths import reports_dir
-    from fxdelay.control.dida import eval_seed
+def _tasks(args: argparse.Namespace) -> tuple[Any, ...]:
     from fxdelay.control.envs import TaskSpec
-    from fxdelay.control.experts import default_expert_spec, expert_scores, load_expert
 
-    spec = _spec(args) or default_expert_spec(args.env)
-    expert = load_expert(args.env, spec)
-    task = TaskSpec(args.env, args.delay, args.episode_length)
-    n_eval = max(1, args.eval_steps // task.horizon)
-    out: dict[str, list[float]] = {"undelayed": [], "naive": []}
-    for seed in args.seeds:
-        for k, v in expert_scores(task, expert, n_episodes=n_eval, seed=eval_seed(seed)).items():
-            out[k].append(float(np.mean(v)))
-    folder = (
-        reports_dir()
-        / "control"
-        / "experts-eval"
-        / f"{args.env}-{spec.kind}-{spec.algo}-d{args.delay:g}"
-    )
-    write_json_atomic(folder / "results.json", {"task": task, "spec": spec, **out})
-    write_manifest(folder, kind="control-expert-eval", config=task, spec=spec)
-    print(
-        f"{args.env} ({spec.kind} {spec.algo}), episodes of {task.horizon}: undelayed "
-        f"{np.mean(out['undelayed']):.1f}, naive at delay {args.delay:g} {np.mean(out['naive']):.1f}"
-    )
-    return 0
+    length = args.episode_length
+    if length is not None and length < 1:
+        raise ConfigError("--episode-length must be >= 1")
+    cmd = args.command
+    if cmd == "sweep":
+        return tuple(
+            TaskSpec(e, d, length, noise=args.noise) for e in args.envs for d in args.delays
+        )
+    if cmd == "delay-sweep":
+        return tuple(TaskSpec(args.env, d, length) for d in args.delays)
+    if cmd == "noise":
+        from fxdelay.control.noise import NOISE_NAMES
+
+        return tuple(
+            TaskSpec(args.env, args.delay, length, noise=n) for n in (args.noises or NOISE_NAMES)
+        )
+    return (TaskSpec(args.env, args.delay, length, noise=getattr(args, "noise", None)),)
 
 
-def _dida(args: argparse.Namespace) -> int:
-    _setup(args)
-    from fxdelay.control.experiments import DIDAExperimentConfig, run_dida_experiment
+def _methods(args: argparse.Namespace) -> tuple[str, ...]:
+    if args.command == "dida":
+        return ("dida", *args.baselines)
+    if args.command == "baselines":
+        return (args.name,)
+    if args.command == "sweep":
+        return tuple(args.methods)
+    return tuple(args.methods)
 
-    cfg = DIDAExperimentConfig(
-        env_id=args.env,
-        delay=args.delay,
+
+def _dida_changes(args: argparse.Namespace) -> dict[str, Any]:
+    names = {
+        "iterations": "iterations",
+        "steps_per_iter": "steps_per_iter",
+        "buffer_iterations": "buffer_iterations",
+        "epochs": "epochs",
+        "batch_size": "batch_size",
+        "lr": "learning_rate",
+        "n_envs": "n_envs",
+        "eval_every": "eval_every",
+    }
+    return {
+        field: getattr(args, opt)
+        for opt, field in names.items()
+        if getattr(args, opt, None) is not None
+    }
+
+
+def _run(args: argparse.Namespace) -> int:
+    _threads(args)
+    from fxdelay.common.paths import reports_dir
+    from fxdelay.control.experiments import SweepConfig, run_sweep
+    from fxdelay.runners import make_runner
+
+    reports = reports_dir(args.reports_dir)
+    cfg = SweepConfig(
+        tasks=_tasks(args),
+        methods=_methods(args),
         seeds=tuple(args.seeds),
-        dida=_dida_config(args),
+        dida=_dida_changes(args),
+        baseline_steps=getattr(args, "baseline_steps", 20_000),
+        baseline_eval_every=getattr(args, "baseline_eval_every", 2_000),
+        baseline_checkpoint_every=getattr(args, "baseline_checkpoint_every", 10_000),
+        eval_episodes=args.eval_episodes,
         expert=_spec(args),
-        episode_length=args.episode_length,
-        noise=args.noise,
-        baselines=tuple(args.baselines),
-        baseline_steps=args.baseline_steps,
-        baseline_eval_every=args.baseline_eval_every,
+        experts_dir=args.experts_dir,
+        expert_reports_dir=str(reports),
     )
-    payload = run_dida_experiment(cfg, log=_log)
-    s = payload["summary"]
-    print(_summary_line(args.env, args.delay, s))
+    runner = make_runner(args.runner, address=args.address, num_cpus=args.num_cpus)
+    root = Path(args.out) if args.out else reports / "control" / args.command
+    for r in run_sweep(cfg, root, runner=runner, log=_log):
+        print(_summary_line(r))
     return 0
 
 
-def _summary_line(env: str, delay: float, s: dict[str, Any]) -> str:
-    import numpy as np
+def _summary_line(r: Any) -> str:
+    s = r.summary()
 
-    def ms(v: list[float]) -> str:
-        return f"{np.mean(v):.1f} ± {np.std(v):.1f}"
+    def ms(d: dict[str, float]) -> str:
+        return f"{d['mean']:.1f} ± {d['std']:.1f}"
 
     parts = [
         f"expert {ms(s['expert_undelayed'])}",
         f"naive {ms(s['expert_naive'])}",
-        f"DIDA {ms(s['dida_final'])} after {s['dida_env_steps']} steps",
+        f"random {ms(s['random'])}",
     ]
-    parts += [
-        f"{k[:-6].upper()} {ms(v)}"
-        for k, v in s.items()
-        if k.endswith("_final") and k != "dida_final"
-    ]
-    return f"{env} delay {delay:g}: " + ", ".join(parts)
-
-
-def _baseline(args: argparse.Namespace) -> int:
-    _setup(args)
-    from dataclasses import asdict
-
-    import numpy as np
-
-    from fxdelay.common.manifest import write_json_atomic, write_manifest
-    from fxdelay.common.paths import reports_dir
-    from fxdelay.control.baselines import BaselineConfig, train_baseline
-    from fxdelay.control.envs import TaskSpec
-
-    task = TaskSpec(args.env, args.delay, args.episode_length)
-    runs = {}
-    for seed in args.seeds:
-        cfg = BaselineConfig(
-            name=args.name, steps=args.steps, seed=seed, eval_every=args.eval_every
+    for name in r.methods:
+        m = s[name]
+        parts.append(
+            f"{name.upper()} {ms(m['final'])} (normalised {m['final_normalised']['mean']:.2f}) "
+            f"after {m['env_steps']} steps"
         )
-        res = train_baseline(task, cfg)
-        _log(f"{args.name} seed {seed}: {res.final_score:.1f} after {res.steps[-1]} steps")
-        runs[str(seed)] = asdict(res)
-    folder = reports_dir() / "control" / "baselines" / f"{args.env}-d{args.delay:g}-{args.name}"
-    write_json_atomic(folder / "results.json", {"task": task, "runs": runs})
-    write_manifest(folder, kind="control-baseline", config=task, name=args.name, steps=args.steps)
-    finals = [r["scores"][-1] for r in runs.values()]
+    noise = f" {r.task.noise}" if r.task.noise else ""
+    return f"{r.task.env_id} delay {r.task.delay:g}{noise} ({len(r.seeds)} seeds): " + ", ".join(
+        parts
+    )
+
+
+def _expert_train(args: argparse.Namespace) -> int:
+    _threads(args)
+    from fxdelay.common.paths import reports_dir
+    from fxdelay.control.experts import ExpertTrainConfig, train_expert
+
+    expert = train_expert(
+        ExpertTrainConfig(
+            env_id=args.env, steps=args.steps, seed=args.seed, eval_episodes=args.eval_episodes
+        ),
+        reports_root=reports_dir(args.reports_dir),
+    )
     print(
-        f"{args.name} on {args.env} delay {args.delay:g}: {np.mean(finals):.1f} ± {np.std(finals):.1f}"
+        f"{args.env}: SAC {args.steps} steps, mean return {expert.measured_return:.1f} "
+        f"-> {expert.source}"
     )
-    return 0
-
-
-def _sweep(args: argparse.Namespace) -> int:
-    _setup(args)
-    from fxdelay.control.experiments import DelaySweepConfig, run_delay_sweep
-
-    cfg = DelaySweepConfig(
-        env_id=args.env,
-        delays=tuple(args.delays),
-        seeds=tuple(args.seeds),
-        dida=_dida_config(args),
-        expert=_spec(args),
-        episode_length=args.episode_length,
-    )
-    run_delay_sweep(cfg, log=lambda m: print(m, flush=True))
-    return 0
-
-
-def _noise(args: argparse.Namespace) -> int:
-    _setup(args)
-    from fxdelay.control.experiments import NoiseStudyConfig, run_noise_study
-    from fxdelay.control.noise import NOISE_NAMES
-
-    cfg = NoiseStudyConfig(
-        env_id=args.env,
-        noises=tuple(args.noises or NOISE_NAMES),
-        delay=args.delay,
-        seeds=tuple(args.seeds),
-        dida=_dida_config(args),
-        expert=_spec(args),
-    )
-    run_noise_study(cfg, log=lambda m: print(m, flush=True))
     return 0

@@ -7,8 +7,10 @@ are scored with the same protocol as DIDA (:func:`fxdelay.control.envs.evaluate`
 
 from __future__ import annotations
 
+import os
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
@@ -16,32 +18,40 @@ import torch
 from stable_baselines3.common.callbacks import BaseCallback
 
 from fxdelay.common.errors import ConfigError
-from fxdelay.control.dida import eval_seed
-from fxdelay.control.envs import TaskSpec, evaluate, make_delayed_env
+from fxdelay.common.manifest import read_json, write_json_atomic
+from fxdelay.control.envs import TaskSpec, eval_seed, evaluate, make_delayed_env
 
 BASELINES: tuple[str, ...] = ("m-sac", "a-sac", "m-trpo", "a-trpo")
 
 
-@dataclass
+@dataclass(frozen=True)
 class BaselineConfig:
     """One baseline run: ``name`` in :data:`BASELINES`, ``steps`` of environment interaction.
 
-    ``eval_every`` steps the policy is scored on ``eval_steps`` test steps. ``algo_kwargs``
-    go to the SB3 constructor (SB3 defaults otherwise).
+    Every ``eval_every`` steps the policy is scored on ``eval_episodes`` test episodes.
+    With a checkpoint folder, the model (and SAC's replay buffer) is saved every
+    ``checkpoint_every`` steps. ``algo_kwargs`` go to the SB3 constructor.
     """
 
     name: Literal["m-sac", "a-sac", "m-trpo", "a-trpo"] = "a-sac"
     steps: int = 20_000
-    seed: int = 0
     eval_every: int = 2_000
-    eval_steps: int = 1_000
-    algo_kwargs: dict[str, Any] = field(default_factory=dict)
+    eval_episodes: int = 10
+    checkpoint_every: int = 10_000
+    algo_kwargs: tuple[tuple[str, Any], ...] = ()
+
+    def __post_init__(self) -> None:
+        if self.name not in BASELINES:
+            raise ConfigError(f"unknown baseline {self.name!r}; choose from {', '.join(BASELINES)}")
+        for k in ("steps", "eval_every", "eval_episodes", "checkpoint_every"):
+            if int(getattr(self, k)) < 1:
+                raise ConfigError(f"baseline {k} must be >= 1, got {getattr(self, k)}")
 
 
-@dataclass
+@dataclass(frozen=True)
 class BaselineResult:
-    steps: list[int] = field(default_factory=list)
-    scores: list[float] = field(default_factory=list)
+    steps: tuple[int, ...] = ()
+    scores: tuple[float, ...] = ()
     train_seconds: float = 0.0
 
     @property
@@ -63,7 +73,8 @@ class _EvalCallback(BaseCallback):
             every,
             n_episodes,
         )
-        self.result = BaselineResult()
+        self.steps: list[int] = []
+        self.scores: list[float] = []
         self._next = every
 
     def score(self) -> None:
@@ -76,8 +87,8 @@ class _EvalCallback(BaseCallback):
             n_episodes=self.n_episodes,
             seed=eval_seed(self.seed),
         )
-        self.result.steps.append(int(self.num_timesteps))
-        self.result.scores.append(float(np.mean(returns)))
+        self.steps.append(int(self.num_timesteps))
+        self.scores.append(float(np.mean(returns)))
 
     def _on_step(self) -> bool:
         if self.num_timesteps >= self._next:
@@ -86,15 +97,7 @@ class _EvalCallback(BaseCallback):
         return True
 
 
-def train_baseline(task: TaskSpec, config: BaselineConfig) -> BaselineResult:
-    """Train one baseline on the delayed task and return its learning curve."""
-    if config.name not in BASELINES:
-        raise ConfigError(f"unknown baseline {config.name!r}; choose from {', '.join(BASELINES)}")
-    if config.steps < 1:
-        raise ConfigError("baseline steps must be >= 1")
-    memoryless = config.name.startswith("m-")
-    env = make_delayed_env(task, memoryless=memoryless)
-    env.reset(seed=config.seed)
+def _make_model(task: TaskSpec, config: BaselineConfig, seed: int, env: Any) -> Any:
     kwargs = dict(config.algo_kwargs)
     if config.name.endswith("sac"):
         from stable_baselines3 import SAC
@@ -105,28 +108,93 @@ def train_baseline(task: TaskSpec, config: BaselineConfig) -> BaselineResult:
             # SB3 default [256, 256], which matters on a shared 2-core box
             kwargs.setdefault("learning_rate", 1e-3)
             kwargs.setdefault("policy_kwargs", {"net_arch": [64, 64]})
-        model = SAC("MlpPolicy", env, seed=config.seed, device="cpu", verbose=0, **kwargs)
-    else:
-        from sb3_contrib import TRPO
+        return SAC("MlpPolicy", env, seed=seed, device="cpu", verbose=0, **kwargs)
+    from sb3_contrib import TRPO
 
-        if task.env_id.startswith("Pendulum"):
-            # RL-Zoo's tuned Pendulum TRPO; SB3's defaults barely move in 30k steps
-            for k, v in {
-                "gamma": 0.9,
-                "n_steps": 1024,
-                "gae_lambda": 0.95,
-                "learning_rate": 1e-3,
-                "use_sde": True,
-                "sde_sample_freq": 4,
-            }.items():
-                kwargs.setdefault(k, v)
-        model = TRPO("MlpPolicy", env, seed=config.seed, device="cpu", verbose=0, **kwargs)
-    n_episodes = max(1, config.eval_steps // task.horizon)
-    cb = _EvalCallback(task, memoryless, config.eval_every, n_episodes, config.seed)
-    torch.manual_seed(config.seed)
-    t0 = time.perf_counter()
-    model.learn(total_timesteps=config.steps, callback=cb)
-    cb.result.train_seconds = time.perf_counter() - t0
-    if not cb.result.steps or cb.result.steps[-1] < model.num_timesteps:
+    if task.env_id.startswith("Pendulum"):
+        # RL-Zoo's tuned Pendulum TRPO; SB3's defaults barely move in 30k steps
+        for k, v in {
+            "gamma": 0.9,
+            "n_steps": 1024,
+            "gae_lambda": 0.95,
+            "learning_rate": 1e-3,
+            "use_sde": True,
+            "sde_sample_freq": 4,
+        }.items():
+            kwargs.setdefault(k, v)
+    return TRPO("MlpPolicy", env, seed=seed, device="cpu", verbose=0, **kwargs)
+
+
+def train_baseline(
+    task: TaskSpec, config: BaselineConfig, *, seed: int = 0, checkpoint: Path | None = None
+) -> BaselineResult:
+    """Train one baseline on the delayed task and return its learning curve.
+
+    With ``checkpoint`` (a folder), training runs in chunks of ``checkpoint_every`` steps
+    and after each chunk saves the model, SAC's replay buffer and the curve so far; a
+    rerun continues from there. Unlike DIDA's, this resume is not bit-exact: the env's
+    episode in progress and SB3's sampling RNG are not part of an SB3 save, so a resumed
+    run starts a fresh episode and draws different exploration noise.
+    """
+    memoryless = config.name.startswith("m-")
+    env = make_delayed_env(task, memoryless=memoryless)
+    env.reset(seed=seed)
+    cb = _EvalCallback(task, memoryless, config.eval_every, config.eval_episodes, seed)
+    torch.manual_seed(seed)
+    model = None
+    elapsed = 0.0
+    if checkpoint is not None and (checkpoint / "model.zip").is_file():
+        model, elapsed = _load(task, config, checkpoint, env, cb)
+    if model is None:
+        model = _make_model(task, config, seed, env)
+    while model.num_timesteps < config.steps:
+        chunk = min(config.checkpoint_every, config.steps - model.num_timesteps)
+        t0 = time.perf_counter()
+        model.learn(total_timesteps=chunk, callback=cb, reset_num_timesteps=False)
+        elapsed += time.perf_counter() - t0
+        if checkpoint is not None:
+            _save(model, checkpoint, cb, elapsed)
+    if not cb.steps or cb.steps[-1] < model.num_timesteps:
+        cb.init_callback(model)
         cb.score()
-    return cb.result
+    return BaselineResult(tuple(cb.steps), tuple(cb.scores), elapsed)
+
+
+def _save(model: Any, folder: Path, cb: _EvalCallback, elapsed: float) -> None:
+    """Model, replay buffer, then the curve; ``state.json`` (written last) marks them whole."""
+    folder.mkdir(parents=True, exist_ok=True)
+    model.save(folder / "model.tmp.zip")
+    os.replace(folder / "model.tmp.zip", folder / "model.zip")
+    if hasattr(model, "replay_buffer"):
+        model.save_replay_buffer(folder / "replay.tmp.pkl")
+        os.replace(folder / "replay.tmp.pkl", folder / "replay.pkl")
+    write_json_atomic(
+        folder / "state.json",
+        {
+            "num_timesteps": int(model.num_timesteps),
+            "steps": cb.steps,
+            "scores": cb.scores,
+            "next": cb._next,
+            "elapsed": elapsed,
+        },
+    )
+
+
+def _load(
+    task: TaskSpec, config: BaselineConfig, folder: Path, env: Any, cb: _EvalCallback
+) -> tuple[Any, float]:
+    state_path = folder / "state.json"
+    if not state_path.is_file():
+        return None, 0.0
+    state = read_json(state_path)
+    if config.name.endswith("sac"):
+        from stable_baselines3 import SAC as cls
+    else:
+        from sb3_contrib import TRPO as cls
+    model = cls.load(folder / "model.zip", env=env, device="cpu")
+    if int(model.num_timesteps) != int(state["num_timesteps"]):
+        return None, 0.0  # the model and its curve come from different saves: start over
+    if hasattr(model, "replay_buffer") and (folder / "replay.pkl").is_file():
+        model.load_replay_buffer(folder / "replay.pkl")
+    cb.steps, cb.scores, cb._next = list(state["steps"]), list(state["scores"]), state["next"]
+    return model, float(state["elapsed"])

@@ -9,9 +9,10 @@ minibatches drawn by index, and scores the new policy. Defaults are the paper's 
 
 from __future__ import annotations
 
+import os
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
@@ -20,70 +21,110 @@ import torch
 from gymnasium import spaces
 from torch import nn
 
-from fxdelay.common.errors import ConfigError
-from fxdelay.control.envs import TaskSpec, evaluate, is_mujoco, make_delayed_env
+from fxdelay.common.errors import ConfigError, ModelError
+from fxdelay.common.manifest import to_jsonable
+from fxdelay.control.envs import (
+    TaskSpec,
+    eval_seed,
+    evaluate,
+    is_mujoco,
+    make_delayed_env,
+    train_seed,
+)
 from fxdelay.control.experts import Expert
 from fxdelay.control.wrappers import DelayWrapper
 
 PENDULUM_ARCH = (100, 100, 10)
-
-
-def eval_seed(seed: int) -> int:
-    """First reset seed of the test episodes for run ``seed`` (disjoint from training seeds)."""
-    return 10_000 + 100 * seed
-
-
 MUJOCO_ARCH = (100, 100, 100, 10)
 
+#: Minibatch and learning rate of the fast training step: 4x the paper's batch of 64 with
+#: the learning rate scaled linearly (1e-3 -> 4e-3). Measured on 100k Pendulum rows, 4
+#: passes: 3.3x faster and a held-out imitation MSE no worse than batch 64 (see
+#: benchmarks/bench_control.py and docs/control.md); batches of 512+ trained worse.
+FAST_BATCH, FAST_LR = 256, 4e-3
 
-@dataclass
+
+@dataclass(frozen=True)
 class DIDAConfig:
-    """DIDA hyper-parameters; ``None`` fields take the paper's value for the task.
+    """DIDA hyper-parameters (frozen and validated, like ``fxdelay.learning.DIDAConfig``).
 
-    :param n_iterations: DAgger iterations (paper: Pendulum 245, MuJoCo 400).
+    :meth:`for_task` fills the task-dependent paper values (iterations, network).
+
+    :param iterations: DAgger iterations (paper: Pendulum 245, MuJoCo 400).
     :param steps_per_iter: transitions collected per iteration (paper: 10,000).
     :param buffer_iterations: iterations the ring buffer keeps (paper: 10).
+    :param net_arch: hidden layers of the imitator (paper: [100,100,10] / [100,100,100,10]).
+    :param learning_rate: Adam's step size (paper: 1e-3 with batches of 64).
+    :param batch_size: minibatch rows (paper: 64; default 256 with lr x4, measured as fast
+        and as good, see :data:`FAST_BATCH`).
     :param epochs: passes over the buffer's content per iteration (gradient steps =
         ``epochs * buffer size / batch_size``); the paper does not fix it. 4 passes let
         Pendulum reach the expert in ~8 iterations of 5,000 steps; 1 pass learned far slower.
     :param betas: β per iteration; iterations past the list use its last value (paper: 1, 0).
-    :param n_envs: environments stepped in lock-step, so expert and imitator act in batches.
-    :param eval_steps: test steps per iteration (episodes = eval_steps // episode length).
+    :param n_envs: environments stepped in lock-step, so expert and imitator act in batches
+        (more envs amortise each network call over more steps).
+    :param eval_episodes: test episodes per score (on held-out reset seeds).
+    :param eval_every: score every this many iterations (and always the last one).
     :param fit: ``"sgd"`` (Adam on minibatches, the paper's) or ``"lstsq"`` (the exact MSE
         minimiser, for a linear policy — ``net_arch=()`` — on unbounded Box actions; used by
         the exact-answer check, where collinear features make SGD slow to converge).
     """
 
-    n_iterations: int | None = None
+    iterations: int = 245
     steps_per_iter: int = 10_000
     buffer_iterations: int = 10
-    net_arch: tuple[int, ...] | None = None
+    net_arch: tuple[int, ...] = PENDULUM_ARCH
     activation: Literal["relu", "tanh"] = "relu"
-    learning_rate: float = 1e-3
-    batch_size: int = 64
+    learning_rate: float = FAST_LR
+    batch_size: int = FAST_BATCH
     epochs: float = 4.0
     betas: tuple[float, ...] = (1.0, 0.0)
-    n_envs: int = 10
-    eval_steps: int = 1_000
-    seed: int = 0
+    n_envs: int = 50
+    eval_episodes: int = 10
+    eval_every: int = 1
     loss: Literal["mse", "cross_entropy"] | None = None
     fit: Literal["sgd", "lstsq"] = "sgd"
 
-    def resolved(self, env_id: str) -> DIDAConfig:
-        """Copy with the task-dependent defaults filled in."""
-        out = DIDAConfig(**{k: getattr(self, k) for k in self.__dataclass_fields__})
-        if out.n_iterations is None:
-            out.n_iterations = 400 if is_mujoco(env_id) else 245
-        if out.net_arch is None:
-            out.net_arch = MUJOCO_ARCH if is_mujoco(env_id) else PENDULUM_ARCH
-        for name in ("steps_per_iter", "buffer_iterations", "batch_size", "n_envs", "n_iterations"):
-            if int(getattr(out, name)) < 1:
-                raise ConfigError(f"{name} must be >= 1")
-        if out.fit == "lstsq" and out.net_arch:
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "net_arch", tuple(int(h) for h in self.net_arch))
+        object.__setattr__(self, "betas", tuple(float(b) for b in self.betas))
+        for name in (
+            "iterations",
+            "steps_per_iter",
+            "buffer_iterations",
+            "batch_size",
+            "n_envs",
+            "eval_episodes",
+            "eval_every",
+        ):
+            if int(getattr(self, name)) < 1:
+                raise ConfigError(f"DIDA {name} must be >= 1, got {getattr(self, name)}")
+        if self.eval_episodes > 100:
+            raise ConfigError("DIDA eval_episodes must be <= 100 (test seeds are 100 apart)")
+        if not self.learning_rate > 0 or not self.epochs > 0:
+            raise ConfigError("DIDA learning_rate and epochs must be > 0")
+        if self.activation not in ("relu", "tanh"):
+            raise ConfigError(f"activation must be relu or tanh, got {self.activation!r}")
+        if self.fit not in ("sgd", "lstsq"):
+            raise ConfigError(f"fit must be sgd or lstsq, got {self.fit!r}")
+        if self.fit == "lstsq" and self.net_arch:
             raise ConfigError("fit='lstsq' needs a linear policy (net_arch=())")
-        if not out.betas or any(not 0.0 <= b <= 1.0 for b in out.betas):
+        if not self.betas or any(not 0.0 <= b <= 1.0 for b in self.betas):
             raise ConfigError("betas must be a non-empty list of values in [0, 1]")
-        return out
+
+    @classmethod
+    def for_task(cls, env_id: str, **changes: Any) -> DIDAConfig:
+        """The paper's values for ``env_id`` (iterations, network), then ``changes``.
+
+        ``None`` values in ``changes`` are ignored, so optional CLI options pass straight in.
+        """
+        base: dict[str, Any] = {
+            "iterations": 400 if is_mujoco(env_id) else 245,
+            "net_arch": MUJOCO_ARCH if is_mujoco(env_id) else PENDULUM_ARCH,
+            "n_envs": 10 if is_mujoco(env_id) else 50,
+        }
+        base.update({k: v for k, v in changes.items() if v is not None})
+        return cls(**base)
 
     def beta(self, iteration: int) -> float:
         return self.betas[min(iteration, len(self.betas) - 1)]
@@ -161,7 +202,7 @@ class DelayedPolicy(nn.Module):
         return out * self.out_scale + self.out_mean
 
     def predict_batch(self, obs: np.ndarray) -> np.ndarray:
-        with torch.no_grad():
+        with torch.inference_mode():
             a = self(torch.as_tensor(np.asarray(obs), dtype=torch.float32)).numpy()
         if self.discrete:
             return a.astype(np.int64)
@@ -196,31 +237,60 @@ class RingBuffer:
         idx = torch.randint(self.size, (batch_size,), generator=gen)
         return self.obs_t[idx], self.labels_t[idx]
 
+    def state_dict(self) -> dict[str, Any]:
+        """The filled rows and the write position (enough to rebuild the buffer exactly)."""
+        return {
+            "obs": self.obs[: self.size].copy(),
+            "labels": self.labels[: self.size].copy(),
+            "pos": self.pos,
+            "size": self.size,
+        }
 
-@dataclass
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        n = int(state["size"])
+        if n > self.capacity or state["obs"].shape[1:] != self.obs.shape[1:]:
+            raise ModelError("checkpoint buffer does not match this run's buffer shape")
+        self.obs[:n] = state["obs"]
+        self.labels[:n] = state["labels"]
+        self.pos, self.size = int(state["pos"]), n
+
+
+@dataclass(frozen=True)
 class IterationResult:
+    """One DIDA iteration. ``score`` is None on iterations that were not tested
+    (``eval_every`` > 1)."""
+
     iteration: int
     beta: float
     env_steps: int
-    score: float
-    scores: list[float]
+    score: float | None
+    scores: tuple[float, ...]
     train_loss: float
     collect_seconds: float
     train_seconds: float
     eval_seconds: float
 
 
-@dataclass
+@dataclass(frozen=True)
 class DIDAResult:
-    history: list[IterationResult] = field(default_factory=list)
+    """The curve of one DIDA run: one :class:`IterationResult` per iteration."""
+
+    history: tuple[IterationResult, ...] = ()
+
+    @property
+    def tested(self) -> tuple[IterationResult, ...]:
+        return tuple(h for h in self.history if h.score is not None)
 
     @property
     def final_score(self) -> float:
-        return self.history[-1].score
+        return float(self.tested[-1].score)  # type: ignore[arg-type]
 
     @property
     def best_score(self) -> float:
-        return max(h.score for h in self.history)
+        return max(float(h.score) for h in self.tested)  # type: ignore[arg-type]
+
+
+CHECKPOINT_VERSION = 1
 
 
 class DIDA:
@@ -228,22 +298,37 @@ class DIDA:
 
     :param task: the delayed task (env id, delay, episode length, optional noise).
     :param expert: the undelayed expert (labels and β-sampling on the true current state).
-    :param config: hyper-parameters (:class:`DIDAConfig`).
+    :param config: hyper-parameters (:class:`DIDAConfig`; default: the paper's for the task).
+    :param seed: the run's seed (weights, minibatches, β draws, training and test resets).
+
+    Every iteration starts its envs from fresh resets seeded by (seed, iteration, env), so
+    an iteration depends only on the state saved at the end of the previous one: policy,
+    optimiser, buffer and the two RNGs. That is what :meth:`learn` checkpoints, and why a
+    resumed run reproduces the uninterrupted curve exactly.
     """
 
-    def __init__(self, task: TaskSpec, expert: Expert, config: DIDAConfig | None = None) -> None:
+    def __init__(
+        self,
+        task: TaskSpec,
+        expert: Expert,
+        config: DIDAConfig | None = None,
+        *,
+        seed: int = 0,
+    ) -> None:
         self.task = task
         self.expert = expert
-        self.config = (config or DIDAConfig()).resolved(task.env_id)
+        self.config = config or DIDAConfig.for_task(task.env_id)
+        self.seed = int(seed)
         cfg = self.config
-        torch.manual_seed(cfg.seed)
+        torch.manual_seed(self.seed)
         self.envs: list[DelayWrapper] = [make_delayed_env(task) for _ in range(cfg.n_envs)]
         probe = self.envs[0]
         obs_space = probe.observation_space
         assert isinstance(obs_space, spaces.Box)
         self.obs_dim = int(np.prod(obs_space.shape))
         action_space = probe.action_space
-        self.policy = DelayedPolicy(self.obs_dim, action_space, cfg.net_arch or (), cfg.activation)
+        self.policy = DelayedPolicy(self.obs_dim, action_space, cfg.net_arch, cfg.activation)
+        self.policy.eval()
         loss = cfg.loss or ("cross_entropy" if self.policy.discrete else "mse")
         if loss == "cross_entropy" and not self.policy.discrete:
             raise ConfigError("cross_entropy loss needs a Discrete action space")
@@ -253,58 +338,67 @@ class DIDA:
         self.buffer = RingBuffer(
             cfg.buffer_iterations * cfg.steps_per_iter, self.obs_dim, label_dim
         )
-        self.rng = np.random.default_rng(cfg.seed)
-        self.gen = torch.Generator().manual_seed(cfg.seed)
+        self.rng = np.random.default_rng(self.seed)
+        self.gen = torch.Generator().manual_seed(self.seed)
         self.env_steps = 0
+        self.iteration = 0  # iterations completed
+        self.history: list[IterationResult] = []
         self._normalised = False
         self._obs = np.zeros((cfg.n_envs, self.obs_dim), dtype=np.float32)
         self._true: np.ndarray | None = None
-        self._reset_all()
-
-    def _reset_all(self) -> None:
-        trues = []
-        for i, env in enumerate(self.envs):
-            o, info = env.reset(seed=self.config.seed * 1_000 + i)
-            self._obs[i] = o
-            trues.append(info["undelayed_obs"])
-        self._true = np.stack(trues)
-        self._episode = 0
 
     # ------------------------------------------------------------------ stages
     def collect(self, beta: float) -> float:
-        """Run the β-mixed delayed sampling policy for ``steps_per_iter`` steps; returns seconds."""
+        """Run the β-mixed delayed sampling policy for ``steps_per_iter`` steps; returns seconds.
+
+        All ``n_envs`` envs are reset at the start (seeds from :func:`train_seed`), then
+        stepped in lock-step: one batched expert call labels every env's true state, one
+        batched imitator call (skipped when β = 1) gives the actions.
+        """
         cfg = self.config
         t0 = time.perf_counter()
         n, collected = cfg.n_envs, 0
-        assert self._true is not None
+        resets = 0
+
+        def reset(i: int) -> np.ndarray:
+            nonlocal resets
+            o, info = self.envs[i].reset(seed=train_seed(self.seed, self.iteration, resets))
+            resets += 1
+            self._obs[i] = o
+            return np.asarray(info["undelayed_obs"])
+
+        true = np.stack([reset(i) for i in range(n)])
+        shape1 = None
         while collected < cfg.steps_per_iter:
             take = min(n, cfg.steps_per_iter - collected)
-            labels = np.asarray(self.expert.predict_batch(self._true))
+            labels = np.asarray(self.expert.predict_batch(true))
             if beta >= 1.0:
                 actions = labels
             else:
                 actions = self.policy.predict_batch(self._obs)
                 if beta > 0.0:
+                    shape1 = shape1 or (-1, *([1] * (actions.ndim - 1)))
                     use_expert = self.rng.random(n) < beta
-                    actions = np.where(
-                        use_expert.reshape(-1, *([1] * (actions.ndim - 1))), labels, actions
-                    )
+                    actions = np.where(use_expert.reshape(shape1), labels, actions)
             self.buffer.add(self._obs[:take], labels[:take])
             collected += take
-            for i, env in enumerate(self.envs):
-                o, _, term, trunc, info = env.step(actions[i])
-                true = info["undelayed_obs"]
+            for i in range(take):
+                o, _, term, trunc, info = self.envs[i].step(actions[i])
                 if term or trunc:
-                    self._episode += 1
-                    o, info = env.reset(seed=cfg.seed * 1_000 + n * self._episode + i)
-                    true = info["undelayed_obs"]
-                self._obs[i] = o
-                self._true[i] = true
-            self.env_steps += n
+                    true[i] = reset(i)
+                else:
+                    self._obs[i] = o
+                    true[i] = info["undelayed_obs"]
+            self.env_steps += take
         return time.perf_counter() - t0
 
     def train(self) -> tuple[float, float]:
-        """Gradient steps on minibatches of the buffer; returns (mean loss, seconds)."""
+        """Gradient steps on minibatches of the buffer; returns (mean loss, seconds).
+
+        The minibatch indices of the whole iteration are drawn in one call and the loss is
+        summed as a tensor, so each Adam step costs one gather, one forward/backward and no
+        Python-side float conversion.
+        """
         cfg = self.config
         t0 = time.perf_counter()
         if not self._normalised:
@@ -313,18 +407,23 @@ class DIDA:
             self._normalised = True
         if cfg.fit == "lstsq":
             return self._fit_lstsq(), time.perf_counter() - t0
-        n_steps = max(1, int(cfg.epochs * self.buffer.size / cfg.batch_size))
+        size = self.buffer.size
+        n_steps = max(1, int(cfg.epochs * size / cfg.batch_size))
+        x_all = self.buffer.obs_t[:size]
+        y_all = self.policy.target(self.buffer.labels_t[:size])
+        idx_all = torch.randint(size, (n_steps, cfg.batch_size), generator=self.gen)
         self.policy.train()
-        total = 0.0
-        for _ in range(n_steps):
-            x, y = self.buffer.sample(cfg.batch_size, self.gen)
-            loss = self.loss_fn(self.policy.raw(x), self.policy.target(y))
-            self.optimizer.zero_grad(set_to_none=True)
+        total = torch.zeros(())
+        raw, loss_fn, opt = self.policy.raw, self.loss_fn, self.optimizer
+        for k in range(n_steps):
+            idx = idx_all[k]
+            loss = loss_fn(raw(x_all[idx]), y_all[idx])
+            opt.zero_grad(set_to_none=True)
             loss.backward()
-            self.optimizer.step()
-            total += float(loss.detach())
+            opt.step()
+            total += loss.detach()
         self.policy.eval()
-        return total / n_steps, time.perf_counter() - t0
+        return float(total) / n_steps, time.perf_counter() - t0
 
     def _fit_lstsq(self) -> float:
         """Solve the least-squares problem on the whole buffer and load it into the linear layer."""
@@ -344,42 +443,119 @@ class DIDA:
         return float(((a @ w - y) ** 2).mean())
 
     def evaluate(self) -> list[float]:
-        cfg = self.config
-        n_episodes = max(1, cfg.eval_steps // self.task.horizon)
+        """Test returns of the current policy on the run's held-out test seeds."""
         return evaluate(
             lambda: make_delayed_env(self.task),
             self.policy.predict_batch,
-            n_episodes=n_episodes,
-            seed=eval_seed(cfg.seed),
+            n_episodes=self.config.eval_episodes,
+            seed=eval_seed(self.seed),
         )
 
-    def learn(self, callback: Callable[[IterationResult], Any] | None = None) -> DIDAResult:
-        """Run all iterations; ``callback`` sees each iteration's result as it is scored."""
+    def step(self) -> IterationResult:
+        """One whole iteration: collect, train, and (when due) test."""
         cfg = self.config
-        result = DIDAResult()
-        assert cfg.n_iterations is not None
-        for it in range(cfg.n_iterations):
-            beta = cfg.beta(it)
-            t_collect = self.collect(beta)
-            loss, t_train = self.train()
-            t0 = time.perf_counter()
+        it = self.iteration
+        beta = cfg.beta(it)
+        t_collect = self.collect(beta)
+        loss, t_train = self.train()
+        self.iteration += 1
+        scores: list[float] = []
+        t0 = time.perf_counter()
+        if self.iteration % cfg.eval_every == 0 or self.iteration == cfg.iterations:
             scores = self.evaluate()
-            t_eval = time.perf_counter() - t0
-            res = IterationResult(
-                iteration=it + 1,
-                beta=beta,
-                env_steps=self.env_steps,
-                score=float(np.mean(scores)),
-                scores=scores,
-                train_loss=loss,
-                collect_seconds=t_collect,
-                train_seconds=t_train,
-                eval_seconds=t_eval,
-            )
-            result.history.append(res)
+        res = IterationResult(
+            iteration=self.iteration,
+            beta=beta,
+            env_steps=self.env_steps,
+            score=float(np.mean(scores)) if scores else None,
+            scores=tuple(float(v) for v in scores),
+            train_loss=loss,
+            collect_seconds=t_collect,
+            train_seconds=t_train,
+            eval_seconds=time.perf_counter() - t0,
+        )
+        self.history.append(res)
+        return res
+
+    def learn(
+        self,
+        callback: Callable[[IterationResult], Any] | None = None,
+        *,
+        checkpoint: Path | None = None,
+    ) -> DIDAResult:
+        """Run the remaining iterations; ``callback`` sees each iteration as it is scored.
+
+        With ``checkpoint``, a run found there is resumed first, and the state is saved
+        there after every iteration (atomically), so a killed run loses at most one
+        iteration and, rerun, ends with the same curve as an uninterrupted one.
+        """
+        if checkpoint is not None and checkpoint.exists():
+            self.load_checkpoint(checkpoint)
+        while self.iteration < self.config.iterations:
+            res = self.step()
+            if checkpoint is not None:
+                self.save_checkpoint(checkpoint)
             if callback is not None:
                 callback(res)
-        return result
+        return DIDAResult(tuple(self.history))
+
+    # ------------------------------------------------------------------ state
+    def _identity(self) -> dict[str, Any]:
+        return {
+            "task": to_jsonable(self.task),
+            "config": to_jsonable(self.config),
+            "seed": self.seed,
+        }
+
+    def state_dict(self) -> dict[str, Any]:
+        """Everything the next iteration depends on, plus the curve so far."""
+        return {
+            "version": CHECKPOINT_VERSION,
+            "identity": self._identity(),
+            "iteration": self.iteration,
+            "env_steps": self.env_steps,
+            "normalised": self._normalised,
+            "policy": self.policy.state_dict(),
+            "optimizer": self.optimizer.state_dict(),
+            "buffer": self.buffer.state_dict(),
+            "numpy_rng": self.rng.bit_generator.state,
+            "torch_gen": self.gen.get_state(),
+            "history": [to_jsonable(h) for h in self.history],
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        if state.get("version") != CHECKPOINT_VERSION:
+            raise ModelError("checkpoint was written by another version of fxdelay; delete it")
+        if state["identity"] != self._identity():
+            raise ModelError(
+                "checkpoint belongs to a different task, config or seed; delete it or change "
+                "the output folder"
+            )
+        self.iteration = int(state["iteration"])
+        self.env_steps = int(state["env_steps"])
+        self._normalised = bool(state["normalised"])
+        self.policy.load_state_dict(state["policy"])
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.buffer.load_state_dict(state["buffer"])
+        self.rng.bit_generator.state = state["numpy_rng"]
+        self.gen.set_state(state["torch_gen"])
+        self.history = [
+            IterationResult(**{**h, "scores": tuple(h["scores"])}) for h in state["history"]
+        ]
+
+    def save_checkpoint(self, path: Path) -> None:
+        """Write :meth:`state_dict` via a temporary file and a rename (never half a file)."""
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f".{path.name}.tmp")
+        torch.save(self.state_dict(), tmp)
+        os.replace(tmp, path)
+
+    def load_checkpoint(self, path: Path) -> None:
+        try:
+            state = torch.load(path, weights_only=False)
+        except Exception as exc:  # a truncated or foreign file
+            raise ModelError(f"cannot read DIDA checkpoint {path}: {exc}") from exc
+        self.load_state_dict(state)
 
     def save(self, path: Path) -> None:
         path.parent.mkdir(parents=True, exist_ok=True)

@@ -1,14 +1,18 @@
 """Building the control tasks and scoring policies on them, the same way for every method.
 
 Every score in ``fxdelay control`` is the mean *undelayed* episode return (the rewards the
-true process earned, the random fill actions at reset included) over
-``eval_steps // episode_length`` episodes run in lock-step with one batched policy call per
-step. The paper tests on 1,000 steps with episodes of 200 (Pendulum) and 500 (MuJoCo).
+true process earned, the random fill actions at reset included) over ``n_episodes`` test
+episodes (default 10) run in lock-step with one batched policy call per step, on reset
+seeds that no training episode uses (:func:`eval_seed`, :func:`train_seed`). Episodes last
+200 steps on Pendulum and 1,000 on MuJoCo (Gymnasium's default, so MuJoCo scores compare
+with published numbers).
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import contextlib
+import sys
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 import gymnasium as gym
@@ -28,10 +32,59 @@ Policy = Callable[[np.ndarray], np.ndarray]
 
 
 def default_episode_length(env_id: str) -> int:
-    """Paper's test episode length: 200 for Pendulum, 500 for the MuJoCo tasks."""
+    """200 steps for Pendulum (its Gymnasium limit), 1,000 for MuJoCo (Gymnasium's limit,
+    the length published delayed-RL scores are quoted per)."""
     if env_id.startswith("Pendulum") or env_id == LQG_ID:
         return 200
-    return 500
+    return 1_000
+
+
+def eval_seed(seed: int) -> int:
+    """First reset seed of run ``seed``'s test episodes (``eval_seed(s) + i``, i < 100).
+
+    Test seeds live in [10,000, 10,000 + 100 * n_seeds); training resets use
+    :func:`train_seed`, which starts at 1,000,000, so no test episode is ever trained on.
+    """
+    return 10_000 + 100 * seed
+
+
+def train_seed(seed: int, iteration: int, reset_index: int) -> int:
+    """Reset seed of the ``reset_index``-th training episode of DIDA iteration ``iteration``.
+
+    Derived from (seed, iteration, reset count) alone, so a run resumed at an iteration
+    boundary replays exactly the episodes an uninterrupted run would have played.
+    """
+    return 1_000_000 + seed * 100_000_000 + iteration * 100_000 + reset_index
+
+
+@contextlib.contextmanager
+def quiet_mujoco_deprecation() -> Iterator[None]:
+    """Drop MuJoCo's ``settotalmass`` deprecation notice while a model compiles.
+
+    Gymnasium's HalfCheetah/Walker2d XML uses ``settotalmass``; MuJoCo prints a notice from
+    C (not through :mod:`warnings`) for every env built, i.e. dozens of identical lines per
+    run. Only that message is dropped; any other MuJoCo warning is still printed.
+    """
+    try:
+        import mujoco
+    except ImportError:  # pragma: no cover - mujoco is a dependency
+        yield
+        return
+    previous = mujoco.get_mju_user_warning()
+
+    def handler(msg: str) -> None:
+        if "settotalmass" in msg:
+            return
+        if previous is not None:
+            previous(msg)
+        else:
+            print(f"WARNING: {msg}", file=sys.stderr)
+
+    mujoco.set_mju_user_warning(handler)
+    try:
+        yield
+    finally:
+        mujoco.set_mju_user_warning(previous)
 
 
 def is_mujoco(env_id: str) -> bool:
@@ -59,9 +112,10 @@ def make_base_env(env_id: str, episode_length: int | None = None) -> gym.Env:
     if env_id == LQG_ID:
         return gym.wrappers.TimeLimit(LinearGaussianEnv(), episode_length or 200)
     try:
-        if episode_length is None:
-            return gym.make(env_id)
-        return gym.make(env_id, max_episode_steps=episode_length)
+        with quiet_mujoco_deprecation():
+            if episode_length is None:
+                return gym.make(env_id)
+            return gym.make(env_id, max_episode_steps=episode_length)
     except gym.error.Error as exc:
         raise ConfigError(f"cannot make env {env_id!r}: {exc}") from exc
 
@@ -119,6 +173,17 @@ def evaluate(
     for env in envs:
         env.close()
     return returns.tolist()
+
+
+def random_policy(action_space: gym.Space, seed: int) -> Policy:
+    """Uniform random actions (the "random" of the normalised score), seeded."""
+    space = action_space
+    space.seed(seed)
+
+    def act(obs: np.ndarray) -> np.ndarray:
+        return np.stack([space.sample() for _ in range(len(obs))])
+
+    return act
 
 
 def state_part(obs: np.ndarray, state_dim: int) -> np.ndarray:

@@ -1,7 +1,9 @@
 """Undelayed experts: the RL-Zoo agents in ``shared/experts`` and SAC agents trained here.
 
-An expert is anything with ``predict_batch(obs) -> actions`` (deterministic, batched), so
-DIDA can label a whole vector of environments in one network call.
+:class:`Expert` is one class, as on the trading side (``fxdelay.learning.expert.Expert``):
+a trained model acting deterministically on *batches* (so DIDA labels a whole vector of
+environments in one network call), plus where it came from. :func:`train_expert` returns
+an :class:`Expert`, like the trading side's; :func:`load_expert` reads one back.
 """
 
 from __future__ import annotations
@@ -11,7 +13,7 @@ import re
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 import torch
@@ -19,14 +21,18 @@ import torch
 from fxdelay.common.errors import ConfigError, ModelError
 from fxdelay.common.manifest import read_json, write_json_atomic, write_manifest
 from fxdelay.common.paths import reports_dir
-from fxdelay.control.envs import LQG_ID, TaskSpec, evaluate, make_base_env, make_delayed_env
+from fxdelay.control.envs import (
+    LQG_ID,
+    TaskSpec,
+    eval_seed,
+    evaluate,
+    make_base_env,
+    make_delayed_env,
+    random_policy,
+)
 from fxdelay.control.lqg import LinearGaussianExpert
 
 ZOO_ALGOS = ("sac", "tqc")
-
-
-class Expert(Protocol):
-    def predict_batch(self, obs: np.ndarray) -> np.ndarray: ...
 
 
 def experts_dir(override: str | os.PathLike[str] | None = None) -> Path:
@@ -59,18 +65,59 @@ def zoo_training_steps(config_yml: Path) -> int:
     return int(float(m.group(1)))
 
 
-class SB3Expert:
-    """A stable-baselines3 model acting deterministically on batches."""
+class Expert:
+    """An undelayed expert: deterministic batched actions, and where it came from.
 
-    def __init__(self, model: Any, *, training_steps: int, source: str) -> None:
-        self.model = model
+    :param act: maps a batch of true states ``(n, obs_dim)`` to a batch of actions.
+    :param training_steps: environment steps the expert was trained for (DIDA's curve
+        starts there, as in the paper); 0 for the exact LQG expert.
+    :param source: the file or folder it was loaded from (or ``"exact"``).
+    :param measured_return: its mean test return when it was trained here (else None).
+    :param model: the underlying SB3 model, when there is one.
+    """
+
+    def __init__(
+        self,
+        act: Any,
+        *,
+        training_steps: int,
+        source: str,
+        measured_return: float | None = None,
+        model: Any = None,
+    ) -> None:
+        self._act = act
         self.training_steps = int(training_steps)
         self.source = source
+        self.measured_return = measured_return
+        self.model = model
+
+    @classmethod
+    def from_sb3(cls, model: Any, **kwargs: Any) -> Expert:
+        """Wrap an SB3 actor-critic; actions come from one batched forward pass.
+
+        ``model.predict`` costs ~3x a bare forward pass on small batches (input checks,
+        training-mode toggles on every call); this calls the policy's ``_predict`` directly
+        under ``inference_mode`` and applies the same unscaling (or clipping) as ``predict``.
+        """
+        policy = model.policy
+        policy.set_training_mode(False)
+        space = policy.action_space
+        low = np.asarray(space.low, dtype=np.float32)
+        high = np.asarray(space.high, dtype=np.float32)
+        squash = bool(policy.squash_output)
+
+        def act(obs: np.ndarray) -> np.ndarray:
+            with torch.inference_mode():
+                x = torch.as_tensor(np.asarray(obs, dtype=np.float32))
+                a = policy._predict(x, deterministic=True).numpy().reshape(-1, *space.shape)
+            if squash:
+                return low + 0.5 * (a + 1.0) * (high - low)
+            return np.clip(a, low, high)
+
+        return cls(act, model=model, **kwargs)
 
     def predict_batch(self, obs: np.ndarray) -> np.ndarray:
-        with torch.no_grad():
-            actions, _ = self.model.predict(np.asarray(obs, dtype=np.float32), deterministic=True)
-        return np.asarray(actions)
+        return np.asarray(self._act(obs))
 
 
 @dataclass(frozen=True)
@@ -80,6 +127,12 @@ class ExpertSpec:
     kind: str = "zoo"
     algo: str = "sac"
     seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.kind not in ("zoo", "trained"):
+            raise ConfigError(f"expert kind must be 'zoo' or 'trained', got {self.kind!r}")
+        if self.algo not in ZOO_ALGOS:
+            raise ConfigError(f"zoo algo must be one of {ZOO_ALGOS}, got {self.algo!r}")
 
 
 def trained_dir(env_id: str, seed: int, root: Path | None = None) -> Path:
@@ -92,10 +145,10 @@ def load_expert(
     *,
     experts_root: Path | None = None,
     reports_root: Path | None = None,
-) -> SB3Expert | LinearGaussianExpert:
+) -> Expert:
     """Load the expert for ``env_id``; raises ModelError with the fix when it is missing."""
     if env_id == LQG_ID:
-        return LinearGaussianExpert()
+        return Expert(LinearGaussianExpert().predict_batch, training_steps=0, source="exact")
     env = make_base_env(env_id)
     custom = {
         "observation_space": env.observation_space,
@@ -120,7 +173,7 @@ def load_expert(
             from sb3_contrib import TQC as cls
         model = cls.load(zip_path, custom_objects=custom, device="cpu")
         steps = zoo_training_steps(cfg) if cfg.exists() else 0
-        return SB3Expert(model, training_steps=steps, source=str(zip_path))
+        return Expert.from_sb3(model, training_steps=steps, source=str(zip_path))
     if spec.kind == "trained":
         from stable_baselines3 import SAC
 
@@ -132,7 +185,12 @@ def load_expert(
             )
         meta = read_json(folder / "expert.json")
         model = SAC.load(folder / "model.zip", custom_objects=custom, device="cpu")
-        return SB3Expert(model, training_steps=int(meta["steps"]), source=str(folder))
+        return Expert.from_sb3(
+            model,
+            training_steps=int(meta["steps"]),
+            source=str(folder),
+            measured_return=float(meta["mean_return"]),
+        )
     raise ConfigError(f"expert kind must be 'zoo' or 'trained', got {spec.kind!r}")
 
 
@@ -152,14 +210,19 @@ class ExpertTrainConfig:
     seed: int = 0
     learning_rate: float = 3e-4
     learning_starts: int = 1_000
+    eval_episodes: int = 10
+
+    def __post_init__(self) -> None:
+        if self.steps < 1:
+            raise ConfigError(f"expert training steps must be >= 1, got {self.steps}")
+        if self.eval_episodes < 1:
+            raise ConfigError(f"eval_episodes must be >= 1, got {self.eval_episodes}")
 
 
-def train_expert(config: ExpertTrainConfig, *, reports_root: Path | None = None) -> Path:
-    """Train SAC undelayed, save ``model.zip``, its measured return and a manifest."""
+def train_expert(config: ExpertTrainConfig, *, reports_root: Path | None = None) -> Expert:
+    """Train SAC undelayed; save ``model.zip``, its measured return and a manifest (last)."""
     from stable_baselines3 import SAC
 
-    if config.steps < 1:
-        raise ConfigError("--steps must be >= 1")
     folder = trained_dir(config.env_id, config.seed, reports_root)
     folder.mkdir(parents=True, exist_ok=True)
     env = make_base_env(config.env_id)
@@ -176,14 +239,15 @@ def train_expert(config: ExpertTrainConfig, *, reports_root: Path | None = None)
     model.learn(total_timesteps=config.steps)
     elapsed = time.perf_counter() - t0
     model.save(folder / "model.zip")
-    expert = SB3Expert(model, training_steps=config.steps, source=str(folder))
+    expert = Expert.from_sb3(model, training_steps=config.steps, source=str(folder))
     task = TaskSpec(config.env_id)
     returns = evaluate(
         lambda: make_delayed_env(task, delay=0),
         expert.predict_batch,
-        n_episodes=5,
-        seed=10_000,
+        n_episodes=config.eval_episodes,
+        seed=eval_seed(0),
     )
+    expert.measured_return = float(np.mean(returns))
     payload = {
         "env_id": config.env_id,
         "steps": config.steps,
@@ -195,13 +259,15 @@ def train_expert(config: ExpertTrainConfig, *, reports_root: Path | None = None)
     }
     write_json_atomic(folder / "expert.json", payload)
     write_manifest(folder, kind="control-expert", config=config, train_seconds=elapsed)
-    return folder
+    return expert
 
 
 def expert_scores(
     task: TaskSpec, expert: Expert, *, n_episodes: int, seed: int
 ) -> dict[str, list[float]]:
-    """Returns of the expert undelayed and acting naively (on the delayed state) under the delay."""
+    """Test returns of the expert undelayed, of the expert acting naively (on the delayed
+    state) under the delay, and of uniform random actions (the floor of the normalised
+    score ``(alg - random) / (undelayed - random)``)."""
     undelayed = evaluate(
         lambda: make_delayed_env(task, delay=0),
         expert.predict_batch,
@@ -214,4 +280,11 @@ def expert_scores(
         n_episodes=n_episodes,
         seed=seed,
     )
-    return {"undelayed": undelayed, "naive": naive}
+    probe = make_base_env(task.env_id)
+    rand = evaluate(
+        lambda: make_delayed_env(task, delay=0),
+        random_policy(probe.action_space, seed),
+        n_episodes=n_episodes,
+        seed=seed,
+    )
+    return {"undelayed": undelayed, "naive": naive, "random": rand}

@@ -175,6 +175,14 @@ class DelayWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         state = self._states[0].astype(self.env.observation_space.dtype, copy=True)
         if self.memoryless:
             return state
+        if self.obs_format == "flat" and isinstance(self._act_space, spaces.Box):
+            # hot path of every collection step: one concatenate, no intermediate stack
+            parts = (
+                [state.ravel(), *(np.ravel(a) for a in self._actions)]
+                if self.n_pending
+                else [state.ravel()]
+            )
+            return np.concatenate(parts, dtype=np.float32)
         pending = self._pending()
         if self.obs_format == "dict":
             if isinstance(self._act_space, spaces.Discrete):
