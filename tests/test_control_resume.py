@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import subprocess
@@ -63,6 +64,12 @@ def test_checkpoint_of_another_config_is_refused(tmp_path: Path) -> None:
     task = TaskSpec(LQG_ID, delay=1, episode_length=20)
     cfg = DIDAConfig(iterations=1, steps_per_iter=60, n_envs=3, net_arch=(4,), eval_episodes=1)
     DIDA(task, load_expert(LQG_ID), cfg).learn(checkpoint=tmp_path / "c.pt")
-    other = DIDAConfig(iterations=2, steps_per_iter=60, n_envs=3, net_arch=(4,), eval_episodes=1)
+    other = DIDAConfig(iterations=1, steps_per_iter=60, n_envs=3, net_arch=(5,), eval_episodes=1)
     with pytest.raises(ModelError, match="different task, config or seed"):
         DIDA(task, load_expert(LQG_ID), other).learn(checkpoint=tmp_path / "c.pt")
+    with pytest.raises(ModelError, match="different task, config or seed"):
+        DIDA(task, load_expert(LQG_ID), cfg, seed=1).learn(checkpoint=tmp_path / "c.pt")
+    # more iterations of the same run: it is extended from where it stopped
+    longer = dataclasses.replace(cfg, iterations=2)
+    res = DIDA(task, load_expert(LQG_ID), longer).learn(checkpoint=tmp_path / "c.pt")
+    assert [h.iteration for h in res.history] == [1, 2]

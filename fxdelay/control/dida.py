@@ -501,11 +501,12 @@ class DIDA:
 
     # ------------------------------------------------------------------ state
     def _identity(self) -> dict[str, Any]:
-        return {
-            "task": to_jsonable(self.task),
-            "config": to_jsonable(self.config),
-            "seed": self.seed,
-        }
+        """What a checkpoint must match to be resumed. ``iterations`` is left out: the
+        state after iteration k does not depend on how many follow, so a finished run can
+        be extended by resuming it with more iterations."""
+        config = to_jsonable(self.config)
+        config.pop("iterations")
+        return {"task": to_jsonable(self.task), "config": config, "seed": self.seed}
 
     def state_dict(self) -> dict[str, Any]:
         """Everything the next iteration depends on, plus the curve so far."""
@@ -526,10 +527,17 @@ class DIDA:
     def load_state_dict(self, state: dict[str, Any]) -> None:
         if state.get("version") != CHECKPOINT_VERSION:
             raise ModelError("checkpoint was written by another version of fxdelay; delete it")
-        if state["identity"] != self._identity():
+        saved = state["identity"]
+        saved["config"].pop("iterations", None)
+        if saved != self._identity():
             raise ModelError(
                 "checkpoint belongs to a different task, config or seed; delete it or change "
                 "the output folder"
+            )
+        if int(state["iteration"]) > self.config.iterations:
+            raise ModelError(
+                f"checkpoint is at iteration {state['iteration']}, past this run's "
+                f"{self.config.iterations} iterations"
             )
         self.iteration = int(state["iteration"])
         self.env_steps = int(state["env_steps"])
