@@ -330,13 +330,18 @@ def spread_sensitivity(
     reports_root: str | Path | None = None,
     progress: Callable[[str], None] | None = _stderr,
     base: YearResults | None = None,
+    retrain: bool = True,
 ) -> pd.DataFrame:
     """Expert, naive expert and DIDA at each spread (in pips), each with its interval.
 
-    Each spread is a full configuration of its own: FQI learns a different policy when
-    trading costs more, so the experts and DIDA are trained (or reused from the cache)
-    per spread, with the same seeds. The decomposition's 0-s imitator is skipped here.
-    ``base`` (the year already evaluated at the configuration's own spread) is reused.
+    With ``retrain`` (the default) each spread is a full configuration of its own: FQI
+    learns a different policy when trading costs more, so the experts and DIDA are
+    trained (or reused from the cache) per spread, with the same seeds; the
+    decomposition's 0-s imitator is skipped. Without it, the policies of ``base`` (the
+    year evaluated at the configuration's own spread, required then) keep their actions
+    and are replayed at each spread: what the trained policies would earn if the real
+    cost were higher, in seconds instead of a training run per spread.
+    ``base`` is reused at its own spread either way.
     """
     from fxdelay.market.config import PIP
 
@@ -352,6 +357,12 @@ def spread_sensitivity(
         price = round(pips * PIP, 12)
         if base is not None and base.config.market.spread == price:
             comp = base.comparison
+        elif not retrain:
+            if base is None:
+                raise ConfigError(
+                    "replaying policies at other spreads needs the base year's results"
+                )
+            comp = _replay_at_spread(base, price, data_dir)
         else:
             cfg = dataclasses.replace(
                 config,
@@ -368,6 +379,7 @@ def spread_sensitivity(
                 rows.append(
                     {
                         "spread_pips": pips,
+                        "mode": "retrained" if retrain else "replayed",
                         "policy": kind,
                         "seed": tag.removeprefix("seed"),
                         "estimate": iv.estimate,
@@ -382,6 +394,7 @@ def spread_sensitivity(
                 rows.append(
                     {
                         "spread_pips": pips,
+                        "mode": "retrained" if retrain else "replayed",
                         "policy": term,
                         "seed": tag.removeprefix("seed"),
                         "estimate": iv.estimate,
@@ -391,3 +404,18 @@ def spread_sensitivity(
                     }
                 )
     return pd.DataFrame(rows)
+
+
+def _replay_at_spread(base: YearResults, price: float, data_dir) -> YearComparison:
+    """The base year's policies, actions unchanged, replayed with a constant spread."""
+    cfg = base.config
+    market = build_market(
+        dataclasses.replace(cfg.market, spread=price), base.year, data_dir=data_dir
+    )
+    delay = cfg.market.delay_s
+    daily = {}
+    for key, res in base.results.items():
+        acts = res.actions.reshape(base.market.n_days, base.market.steps)
+        daily[key] = run_backtest(market, acts, delay_s=res.delay_s).daily.to_numpy()
+    assert all(r.delay_s in (0.0, delay) for r in base.results.values())
+    return compare_year(daily, cfg.seeds, cfg.bootstrap)

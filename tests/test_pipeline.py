@@ -157,6 +157,15 @@ def test_spread_table(small_run, eurusd_store):
     assert "Where the edge disappears" in spread_verdict(t)
     with pytest.raises(ConfigError, match="non-negative"):
         spread_sensitivity(SMALL, 2019, [0.1, -0.2], data_dir=eurusd_store, reports_root=root)
+    # replay: the same actions at a higher cost can only earn less
+    r = spread_sensitivity(
+        SMALL, 2019, [0.1, 0.5], data_dir=eurusd_store, progress=None, base=yr, retrain=False
+    )
+    assert set(r["mode"]) == {"replayed"}
+    est = r[r["seed"] == "0"].pivot_table(index="policy", columns="spread_pips", values="estimate")
+    for policy in ("expert", "naive", "dida"):
+        assert est.loc[policy, 0.5] < est.loc[policy, 0.1] + 1e-6
+    assert est.loc["dida", 0.1] == pytest.approx(yr.results["dida_seed0"].stats["Return [%]"])
 
 
 def test_second_run_reuses_everything(small_run, eurusd_store):

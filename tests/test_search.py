@@ -13,6 +13,7 @@ from fxdelay.learning.search import (
     best_candidate,
     default_grid,
     run_search,
+    second_stage,
     summarise,
 )
 from fxdelay.market import MarketConfig
@@ -32,6 +33,9 @@ def test_search_checkpoints_resumes_and_summarises(eurusd_store, tmp_path):
     again: list[str] = []
     assert len(run_search(cands, [0], tmp_path, progress=again.append, **kw)) == 8
     assert again == []  # every (candidate, seed) was checkpointed
+    shorter = [dataclasses.replace(c, iterations=3) for c in cands]
+    assert len(run_search(shorter, [0], tmp_path, progress=again.append, **kw)) == 8
+    assert again == []  # a longer run of the same setting holds the shorter one
     summary = summarise(scores, (4,))
     assert len(summary) == 2
     top = best_candidate(summary)
@@ -52,6 +56,9 @@ def test_grid_is_documented_and_refuses_bad_candidates():
         for c in grid[1:]
     ]
     assert all(len(c) == 1 for c in changed)  # one dimension at a time
+    stage2 = second_stage(Candidate(window=15, iterations=6))
+    assert {c.max_depth for c in stage2} == {2, 4, 6} and {c.window for c in stage2} == {5, 15}
+    assert all(c.iterations == 6 for c in stage2)
     with pytest.raises(ConfigError):
         Candidate(iterations=2)
     with pytest.raises(ConfigError):

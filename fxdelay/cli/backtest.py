@@ -42,6 +42,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         "(e.g. 0.1 0.2 0.3; the measured Dukascopy median is 0.30): experts and DIDA are "
         "trained per spread",
     )
+    p.add_argument(
+        "--spread-mode",
+        choices=["retrain", "replay"],
+        default="retrain",
+        help="retrain: experts and DIDA trained per spread (default); replay: the main "
+        "run's policies, actions unchanged, replayed at each spread (seconds)",
+    )
     p.add_argument("--out", default=None, help="report folder (default <reports-dir>/<year>)")
     p.set_defaults(func=_backtest)
 
@@ -61,7 +68,13 @@ def _backtest(a: argparse.Namespace) -> int:
     yr = pipe.evaluate_year(a.year, a.delays)
     if a.spreads:
         yr.spreads = spread_sensitivity(
-            cfg, a.year, a.spreads, data_dir=a.data_dir, reports_root=a.reports_dir, base=yr
+            cfg,
+            a.year,
+            a.spreads,
+            data_dir=a.data_dir,
+            reports_root=a.reports_dir,
+            base=yr,
+            retrain=a.spread_mode == "retrain",
         )
     out = write_year_report(pipe, yr, a.out or pipe.root / str(a.year), command=command_line())
     print(

@@ -37,10 +37,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     q = s.add_parser(
         "search",
         help="search FQI settings on the validation year only (checkpointed, resumable)",
-        description="Train FQI for each candidate of the documented grid (gamma, tree depth, "
-        "min_child_weight, state window; the iteration counts 4/8/12 are read off each run) "
-        "on the training years and score it on the validation year only (the test year is "
-        "never read). Each (candidate, seed) is saved as it finishes; a rerun skips them. "
+        description="Stage 1: the old default, gamma 0.5/0.99 and state windows 15/30 "
+        "(the iteration counts 4/8/12 read off each run), every seed. Stage 2: around "
+        "stage 1's leader, tree depth 2/6, min_child_weight 500/8000 and a third of the "
+        "window, first seed only. Each candidate trains on the training years and is scored "
+        "on the validation year only (the test year is never read): the mean validation "
+        "return of its last three iterations. Each (candidate, seed) is saved as it finishes; a rerun skips them. "
         "Writes scores.csv, summary.csv and search.png into --out.",
     )
     add_run_options(q)
@@ -50,6 +52,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         type=int,
         default=12,
         help="FQI iterations trained per candidate (default 12)",
+    )
+    q.add_argument(
+        "--stage2-iterations",
+        type=int,
+        default=6,
+        help="FQI iterations of each stage-2 candidate (around stage 1's leader; first seed only)",
     )
     q.add_argument(
         "--summary-only",
@@ -83,27 +91,44 @@ def _evaluate(a: argparse.Namespace) -> int:
 
 
 def _search(a: argparse.Namespace) -> int:
-    from fxdelay.learning.search import default_grid, load_search, run_search, summarise
+    from fxdelay.learning.search import (
+        Candidate,
+        best_candidate,
+        default_grid,
+        load_search,
+        run_search,
+        second_stage,
+        summarise,
+    )
     from fxdelay.reports.search import plot_search
 
     cfg = run_config_from_args(a)
     pipe = Pipeline(cfg, a.data_dir, a.reports_dir)
     out = Path(a.out) if a.out else pipe.root / "fqi_search"
+    common = dict(
+        market=cfg.market,
+        fqi=cfg.fqi,
+        train_years=cfg.train_years,
+        validation_year=cfg.validation_year,
+        data_dir=a.data_dir,
+        progress=pipe.say,
+    )
     if a.summary_only:
         scores = load_search(out)
     else:
-        scores = run_search(
-            default_grid(a.max_iterations),
-            cfg.seeds,
-            out,
-            market=cfg.market,
-            fqi=cfg.fqi,
-            train_years=cfg.train_years,
-            validation_year=cfg.validation_year,
-            data_dir=a.data_dir,
-            progress=pipe.say,
+        scores = run_search(default_grid(a.max_iterations), cfg.seeds, out, **common)
+        lead = best_candidate(summarise(scores, (4, 8, 12)))
+        leader = Candidate(
+            gamma=float(lead["gamma"]),
+            max_depth=int(lead["max_depth"]),
+            min_child_weight=float(lead["min_child_weight"]),
+            window=int(lead["window"]),
+            iterations=a.stage2_iterations,
         )
-    summary = summarise(scores, tuple(k for k in (4, 8, 12) if k <= a.max_iterations))
+        pipe.say(f"search stage 2 around {leader.setting} on seed {cfg.seeds[0]}")
+        stage2 = second_stage(leader, a.stage2_iterations)
+        scores = run_search(stage2, cfg.seeds[:1], out, **common)
+    summary = summarise(scores, (4, 8, 12))
     scores.to_csv(out / "scores.csv", index=False)
     summary.to_csv(out / "summary.csv", index=False)
     plot_search(

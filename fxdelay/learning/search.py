@@ -56,11 +56,13 @@ class Candidate:
             )
 
     @property
+    def setting(self) -> str:
+        """The name without the iteration count."""
+        return f"g{self.gamma:g}_d{self.max_depth}_mcw{self.min_child_weight:g}_w{self.window}"
+
+    @property
     def name(self) -> str:
-        return (
-            f"g{self.gamma:g}_d{self.max_depth}_mcw{self.min_child_weight:g}_w{self.window}"
-            f"_k{self.iterations}"
-        )
+        return f"{self.setting}_k{self.iterations}"
 
     def fqi(self, base: FQIConfig) -> FQIConfig:
         xgb = dataclasses.replace(
@@ -73,26 +75,48 @@ class Candidate:
 
 
 def default_grid(iterations: int = 12) -> list[Candidate]:
-    """The documented grid: the current default, then one dimension changed at a time
-    (gamma, depth, min_child_weight, window). The iteration counts ``4, 8, 12`` are read
-    off every run. Small on purpose: the machine has two shared cores."""
+    """Stage 1 of the documented grid: the old default (gamma 0.9, depth 4,
+    min_child_weight 2000, window 60), then gamma and the state window changed one at a
+    time. The iteration counts ``4, 8, 12`` are read off every run. Small on purpose:
+    the machine has two cores shared by five jobs."""
     base = Candidate(iterations=iterations)
     r = dataclasses.replace
     return [
         base,
         r(base, gamma=0.5),
         r(base, gamma=0.99),
+        r(base, window=15),
+        r(base, window=30),
+    ]
+
+
+def second_stage(leader: Candidate, iterations: int = 6) -> list[Candidate]:
+    """Stage 2: around stage 1's leader, the tree depth, min_child_weight and a shorter
+    window changed one at a time (``iterations`` each, scored on fewer seeds)."""
+    base = dataclasses.replace(leader, iterations=iterations)
+    r = dataclasses.replace
+    out = [
         r(base, max_depth=2),
         r(base, max_depth=6),
         r(base, min_child_weight=500.0),
         r(base, min_child_weight=8000.0),
-        r(base, window=30),
-        r(base, window=15),
+        r(base, window=max(1, base.window // 3)),
     ]
+    return [c for c in out if c.setting != leader.setting]
 
 
 def _checkpoint(folder: Path, cand: Candidate, seed: int) -> Path:
     return folder / "runs" / f"{cand.name}_seed{seed}.json"
+
+
+def _finished(folder: Path, cand: Candidate, seed: int) -> bool:
+    """A run of the same setting and seed at least as long counts: FQI's first k
+    iterations do not depend on how many follow."""
+    for path in (folder / "runs").glob(f"{cand.setting}_k*_seed{seed}.json"):
+        k = path.name.removeprefix(f"{cand.setting}_k").split("_seed")[0]
+        if k.isdigit() and int(k) >= cand.iterations:
+            return True
+    return False
 
 
 def run_search(
@@ -124,22 +148,13 @@ def run_search(
             markets[key] = build_market(cfg, years, data_dir=data_dir)
         return markets[key]
 
-    write_manifest(
-        folder,
-        kind="fqi-search",
-        config={"market": base_market, "fqi": base_fqi},
-        candidates=[dataclasses.asdict(c) for c in candidates],
-        seeds=list(seeds),
-        train_years=list(train_years),
-        validation_year=validation_year,
-        score=f"mean validation return over seeds and the last {PLATEAU} iterations",
-    )
+    folder.mkdir(parents=True, exist_ok=True)
     for cand in candidates:
         mcfg = cand.market(base_market)
         fcfg = cand.fqi(base_fqi)
         for seed in seeds:
             path = _checkpoint(folder, cand, seed)
-            if path.exists():
+            if _finished(folder, cand, seed):
                 continue
             train = get_market(mcfg, train_years)
             val = get_market(mcfg, (validation_year,))
@@ -161,6 +176,18 @@ def run_search(
                 f"search {cand.name} seed {seed}: {time.perf_counter() - t0:.0f} s, "
                 f"last iteration {last:+.2f} %, best {max(r['validation_return_pct'] for r in rows):+.2f} %"
             )
+    # written last, listing every checkpoint with its checksum (a stage is finished only
+    # when its manifest says so)
+    write_manifest(
+        folder,
+        kind="fqi-search",
+        config={"market": base_market, "fqi": base_fqi},
+        candidates=[dataclasses.asdict(c) for c in candidates],
+        seeds=list(seeds),
+        train_years=list(train_years),
+        validation_year=validation_year,
+        score=f"mean validation return over seeds and the last {PLATEAU} iterations",
+    )
     return load_search(folder)
 
 
@@ -202,22 +229,33 @@ def load_search(folder: Path) -> pd.DataFrame:
 
 
 def summarise(scores: pd.DataFrame, iteration_counts: Sequence[int] = (4, 8, 12)) -> pd.DataFrame:
-    """One row per (candidate, K): the plateau score (mean over seeds of the mean of
+    """One row per (setting, K): the plateau score (mean over seeds of the mean of
     iterations K-2..K), its spread over seeds, and the best-iteration score the
-    pipeline's selection would see (optimistic: a maximum of noisy values)."""
+    pipeline's selection would see (optimistic: a maximum of noisy values). ``seeds``
+    says how many seeds a row rests on (a second-stage candidate may have fewer)."""
     out = []
-    for name, g in scores.groupby("name"):
-        top = int(g["iteration"].max())
+    scores = scores.assign(setting=scores["name"].str.rsplit("_k", n=1).str[0])
+    # FQI's iteration k does not depend on how many iterations follow it, so runs of one
+    # setting trained to different lengths share their first iterations: keep, per seed,
+    # the longest run
+    longest = scores.groupby(["setting", "seed"])["iterations"].transform("max")
+    scores = scores[scores["iterations"] == longest]
+    for setting, g in scores.groupby("setting"):
         for k in iteration_counts:
-            if k > top or k < PLATEAU:
+            if k < PLATEAU:
                 continue
-            window = g[(g["iteration"] > k - PLATEAU) & (g["iteration"] <= k)]
+            have = g.groupby("seed")["iteration"].max()
+            seeds = have[have >= k].index
+            if len(seeds) == 0:
+                continue
+            g_k = g[g["seed"].isin(seeds)]
+            window = g_k[(g_k["iteration"] > k - PLATEAU) & (g_k["iteration"] <= k)]
             per_seed = window.groupby("seed")["validation_return_pct"].mean()
-            best = g[g["iteration"] <= k].groupby("seed")["validation_return_pct"].max()
+            best = g_k[g_k["iteration"] <= k].groupby("seed")["validation_return_pct"].max()
             first = g.iloc[0]
             out.append(
                 {
-                    "candidate": f"{name.rsplit('_k', 1)[0]}_K{k}",
+                    "candidate": f"{setting}_K{k}",
                     "gamma": first["gamma"],
                     "max_depth": int(first["max_depth"]),
                     "min_child_weight": first["min_child_weight"],
@@ -248,6 +286,7 @@ __all__ = [
     "PLATEAU",
     "best_candidate",
     "default_grid",
+    "second_stage",
     "load_search",
     "run_search",
     "summarise",

@@ -165,8 +165,8 @@ def _html(
     if spreads is not None:
         parts += [
             "<h2>Spread sensitivity</h2>",
-            "<p>Each spread retrains the experts and DIDA (costs change what FQI learns), "
-            "same seeds. The measured Dukascopy median spread for 2019-02-04/05, 07-17 UTC, "
+            f"<p>{_spread_mode_text(spreads)} "
+            "The measured Dukascopy median spread for 2019-02-04/05, 07-17 UTC, "
             f"is 0.30 pip. {html.escape(spread_verdict(spreads))}</p>",
             spread_pivot(spreads).to_html(),
         ]
@@ -305,6 +305,16 @@ def _summary_html(yr: YearResults) -> str:
         "is the seed-averaged policy with its day-bootstrap interval; 'mean ± std' is over "
         "the seeds' own numbers.</small></p>"
     )
+
+
+def _spread_mode_text(spreads: pd.DataFrame) -> str:
+    if "mode" in spreads and (spreads["mode"] == "replayed").any():
+        return (
+            "The main run's policies (trained at the configuration's spread) keep their "
+            "actions and are replayed at each spread: what they would earn if trading cost "
+            "more (`--spread-mode replay`; `retrain` trains experts and DIDA per spread)."
+        )
+    return "Each spread retrains the experts and DIDA (costs change what FQI learns), same seeds."
 
 
 def spread_pivot(spreads: pd.DataFrame) -> pd.DataFrame:
