@@ -8,6 +8,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+from fxdelay.backtest.uncertainty import BootstrapConfig
 from fxdelay.learning.dida import DIDAConfig
 from fxdelay.learning.fqi import FQIConfig
 from fxdelay.market import MarketConfig
@@ -22,6 +23,8 @@ TINY = RunConfig(
     train_years=(2016,),
     validation_year=2018,
     seeds=(0,),
+    decompose=False,
+    bootstrap=BootstrapConfig(n_resamples=199),
 )
 TINY_ARGS = [
     "--session",
@@ -36,6 +39,9 @@ TINY_ARGS = [
     "2018",
     "--seeds",
     "0",
+    "--no-decompose",
+    "--resamples",
+    "199",
 ]
 
 # Runs the CLI in a fresh interpreter and SIGKILLs it (no cleanup, no handler) the moment

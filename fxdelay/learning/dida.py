@@ -156,6 +156,20 @@ class BoostedPolicy:
         return (np.argmax(p, axis=1) - 1).astype(np.int8)
 
 
+def _model_only(booster: xgb.Booster | None) -> xgb.Booster | None:
+    """A copy of ``booster`` holding its trees only, not its training state.
+
+    XGBoost continuing from the in-memory booster keeps drawing its subsamples from
+    the process-wide generator where the last fit left it; continuing from the
+    model alone reseeds from the parameters. Only the latter gives the same rounds
+    whether the previous ones were fitted in this process or loaded from a
+    checkpoint after a kill (:class:`DIDAState`).
+    """
+    if booster is None:
+        return None
+    return xgb.Booster(model_file=bytearray(booster.save_raw("ubj")))
+
+
 class _Imitator:
     """Fits iteration after iteration; the boosted one continues its booster."""
 
@@ -172,7 +186,10 @@ class _Imitator:
         b = self.config.boosted
         dm = xgb.DMatrix(x, label=(y.astype(np.int64) + 1), weight=w)
         self.booster = xgb.train(
-            b.booster_params(self.seed), dm, num_boost_round=b.rounds, xgb_model=self.booster
+            b.booster_params(self.seed),
+            dm,
+            num_boost_round=b.rounds,
+            xgb_model=_model_only(self.booster),
         )
         return BoostedPolicy(self.booster, i * b.rounds)
 
@@ -248,6 +265,20 @@ class DIDAIteration:
     model: object  # ExtraTreesClassifier or BoostedPolicy
 
 
+@dataclass
+class DIDAState:
+    """Everything iteration ``iteration + 1`` depends on, so a run can stop after any
+    iteration and continue with identical results: the buffer's visit counts, the
+    random generator's state, the last imitator's table on the training minutes, and
+    the boosted imitator's booster (None for Extra Trees, refitted from scratch)."""
+
+    iteration: int
+    weights: np.ndarray
+    rng_state: dict
+    imitator: np.ndarray
+    booster: xgb.Booster | None = None
+
+
 def run_dida(
     features: np.ndarray,
     labels: np.ndarray,
@@ -257,6 +288,8 @@ def run_dida(
     on_iteration: Callable[[DIDAIteration, dict[str, np.ndarray]], None] | None = None,
     keep_tables: list[np.ndarray] | None = None,
     extra: dict[str, np.ndarray] | None = None,
+    resume: DIDAState | None = None,
+    on_state: Callable[[DIDAState], None] | None = None,
 ) -> list[DIDAIteration]:
     """Run DIDA on the training arrays.
 
@@ -267,6 +300,11 @@ def run_dida(
     iteration and its imitator's table on each of them. The model is dropped
     afterwards unless the callback keeps it. ``keep_tables`` collects each imitator's
     table on the training minutes.
+
+    ``on_state(state)`` is called after ``on_iteration`` with what the next iteration
+    needs (a checkpoint); ``resume`` continues after such a state. A resumed boosted
+    run replays the margins of the finished iterations round range by round range,
+    exactly as they were summed the first time, so its tables are bit-identical.
     """
     d, n, f = features.shape
     if labels.shape != (d, n, n_histories(n_pending)):
@@ -282,7 +320,24 @@ def run_dida(
     train_pred = TablePredictor(features, n_pending)
     extra_pred = {k: TablePredictor(v, n_pending) for k, v in (extra or {}).items()}
     out: list[DIDAIteration] = []
+    done = 0
+    if resume is not None:
+        if resume.weights.shape != labels.shape:
+            raise ConfigError("the DIDA state to resume from describes other minutes")
+        done = resume.iteration
+        weights = resume.weights.astype(np.int32, copy=True)
+        rng.bit_generator.state = resume.rng_state
+        imitator = resume.imitator
+        learner.booster = resume.booster
+        if resume.booster is not None:
+            for k in range(1, done + 1):
+                policy = BoostedPolicy(resume.booster, k * config.boosted.rounds)
+                imitator = train_pred(policy)
+                for p in extra_pred.values():
+                    p(policy)
     for i, beta in enumerate(config.betas(), start=1):
+        if i <= done:
+            continue
         _, visited = sample_rollout(labels, imitator, float(beta), n_pending, rng)
         dd, jj = np.indices((d, n))
         np.add.at(weights, (dd.ravel(), jj.ravel(), visited.ravel().astype(np.int64)), 1)
@@ -306,6 +361,8 @@ def run_dida(
         it = DIDAIteration(i, float(beta), len(idx), int(w.sum()), fit_s, pred_s, model)
         if on_iteration is not None:
             on_iteration(it, tables)
+        if on_state is not None:
+            on_state(DIDAState(i, weights, rng.bit_generator.state, imitator, learner.booster))
         it.model = None  # type: ignore[assignment]  # the caller keeps what it needs
         out.append(it)
     return out
@@ -316,6 +373,7 @@ __all__ = [
     "BoostedPolicy",
     "DIDAConfig",
     "DIDAIteration",
+    "DIDAState",
     "ExtraTreesParams",
     "expand_to_histories",
     "history_features",

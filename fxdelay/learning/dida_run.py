@@ -11,6 +11,7 @@ its rounds, a few MB in all); Extra Trees keep only the selected forest.
 from __future__ import annotations
 
 import json
+import shutil
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -22,7 +23,14 @@ import xgboost as xgb
 
 from fxdelay.backtest.engine import run_backtest
 from fxdelay.common.errors import ModelError
-from fxdelay.common.integrity import DamagedFileError, check_listed, read_verified
+from fxdelay.common.integrity import (
+    DamagedFileError,
+    check_file,
+    check_listed,
+    file_record,
+    read_verified,
+)
+from fxdelay.common.lock import resume_path
 from fxdelay.common.manifest import (
     config_hash,
     read_json,
@@ -34,6 +42,7 @@ from fxdelay.common.manifest import (
 from fxdelay.learning.dida import (
     BoostedPolicy,
     DIDAConfig,
+    DIDAState,
     expand_to_histories,
     predict_table,
     run_dida,
@@ -162,6 +171,60 @@ def load_dida_run(config: DIDARunConfig, root: Path) -> DIDARun | None:
     return read_dida_run(config, folder)
 
 
+_PROGRESS = "progress.json"
+
+
+@dataclass
+class _Resumed:
+    state: DIDAState
+    tables: dict[int | str, list[np.ndarray]]
+    scores: list[dict]
+    best: dict
+    files: dict[str, dict]
+
+
+def _read_checkpoint(ckpt: Path, config: DIDARunConfig, years: list, say) -> _Resumed | None:
+    """The finished iterations a killed run left in ``ckpt``: each iteration's tables,
+    and the state after the last one, every file checked against its recorded hash."""
+    if not (ckpt / _PROGRESS).exists():
+        return None
+    try:
+        prog = read_json(ckpt / _PROGRESS)
+        if prog.get("key") != json.loads(json.dumps(config.key())):
+            return None
+        files = prog["files"]
+        for name, record in files.items():
+            check_file(ckpt / name, record)
+        done = int(prog["iteration"])
+        tables: dict[int | str, list[np.ndarray]] = {y: [] for y in ["train", *years]}
+        for k in range(1, done + 1):
+            with np.load(ckpt / f"it{k:03d}.npz") as z:
+                for y in tables:
+                    tables[y].append(z[f"t_{y}"])
+        with np.load(ckpt / f"state{done:03d}.npz") as z:
+            weights, imitator = z["weights"], z["imitator"]
+        booster = None
+        if (ckpt / f"booster{done:03d}.ubj").exists():
+            booster = xgb.Booster()
+            booster.load_model(ckpt / f"booster{done:03d}.ubj")
+            booster.set_param({"nthread": config.dida.boosted.nthread})
+        best = dict(prog["best"])
+        best["model"] = joblib.load(ckpt / best["file"]) if best.get("file") else None
+        if booster is not None:
+            best["model"] = None
+    except DamagedFileError as err:
+        say(f"{err.path} is damaged ({err.reason}): not resuming from it, DIDA starts over")
+        return None
+    except Exception as exc:  # numpy/XGBoost/joblib raise many types on a bad file
+        say(f"the DIDA checkpoint in {ckpt} is unreadable ({type(exc).__name__}): DIDA starts over")
+        return None
+    state = DIDAState(done, weights, prog["rng_state"], imitator, booster)
+    say(
+        f"DIDA seed {config.seed} delay {config.delay_s:g}s: resuming after iteration {done} from {ckpt}"
+    )
+    return _Resumed(state, tables, list(prog["scores"]), best, files)
+
+
 def train_dida_run(
     config: DIDARunConfig,
     expert: Expert,
@@ -173,19 +236,40 @@ def train_dida_run(
     progress: Callable[[str], None] | None = None,
 ) -> DIDARun:
     """Train DIDA for one expert; score each iteration under the delay on ``validation``;
-    store the tables of every iteration on train, validation and ``others``."""
+    store the tables of every iteration on train, validation and ``others``.
+
+    Each finished iteration is checkpointed in a hidden folder beside the stage (its
+    tables, the buffer's visit counts, the generator's state, the booster; then a
+    progress file naming them with their hashes, written last). A run killed at any
+    instant resumes after the last finished iteration and ends identical to an
+    uninterrupted one. Callers hold the stage's lock.
+    """
     say = progress or (lambda _m: None)
     delay = config.delay_s
     n_pending = train.config.with_delay(delay).n_pending
     labels = expand_to_histories(expert.label_table(train, delay), n_pending)
     markets = {validation.years[0]: validation, **{m.years[0]: m for m in others}}
     feats = {y: m.agent_features() for y, m in markets.items()}
-    tables: dict[int | str, list[np.ndarray]] = {"train": [], **{y: [] for y in markets}}
-    scores: list[dict] = []
-    train_tables: list[np.ndarray] = []
-    best = {"score": -np.inf, "iteration": 0, "model": None}
+    final = config.folder(root)
+    ckpt = resume_path(final)
+    resumed = _read_checkpoint(ckpt, config, list(markets), say)
+    if resumed is None:
+        shutil.rmtree(ckpt, ignore_errors=True)
+    ckpt.mkdir(parents=True, exist_ok=True)
+    tables: dict[int | str, list[np.ndarray]] = (
+        resumed.tables if resumed else {"train": [], **{y: [] for y in markets}}
+    )
+    train_tables = tables["train"]
+    scores: list[dict] = resumed.scores if resumed else []
+    files: dict[str, dict] = resumed.files if resumed else {}
+    best = resumed.best if resumed else {"score": -np.inf, "iteration": 0, "model": None}
     last: dict = {"model": None}
+    if resumed and resumed.state.booster is not None:
+        last["model"] = BoostedPolicy(
+            resumed.state.booster, resumed.state.iteration * config.dida.boosted.rounds
+        )
     started = time.perf_counter()
+    offset = float(scores[-1]["elapsed_s"]) if scores else 0.0
 
     def on_iteration(it, predicted: dict[str, np.ndarray]) -> None:
         for y in markets:
@@ -202,7 +286,7 @@ def train_dida_run(
             "validation_return_pct": float(res.stats["Return [%]"]),
             "validation_trades_per_day": float(res.stats["Trades per Day"]),
             "train_return_pct": float(fit_res.stats["Return (Ann.) [%]"]),
-            "elapsed_s": round(time.perf_counter() - started, 1),
+            "elapsed_s": round(offset + time.perf_counter() - started, 1),
         }
         scores.append(row)
         last["model"] = it.model
@@ -211,11 +295,46 @@ def train_dida_run(
                 score=row["validation_return_pct"],
                 iteration=it.iteration,
                 model=it.model if keep_model else None,
+                file=None,
             )
+            if keep_model and not isinstance(it.model, BoostedPolicy):
+                best["file"] = f"best{it.iteration:03d}.joblib"
+                joblib.dump(it.model, ckpt / best["file"], compress=3)
+
+    def on_state(state: DIDAState) -> None:
+        i = state.iteration
+        new = [f"it{i:03d}.npz", f"state{i:03d}.npz"]
+        np.savez_compressed(ckpt / new[0], **{f"t_{y}": tables[y][-1] for y in ["train", *markets]})
+        np.savez_compressed(ckpt / new[1], weights=state.weights, imitator=state.imitator)
+        if state.booster is not None:
+            new.append(f"booster{i:03d}.ubj")
+            state.booster.save_model(ckpt / new[-1])
+        if best.get("file") == f"best{i:03d}.joblib":
+            new.append(best["file"])
+        stale = [n for n in files if n.startswith(("state", "booster", "best")) and n not in new]
+        stale = [n for n in stale if n != best.get("file")]
+        for name in new:
+            files[name] = file_record(ckpt / name)
+        for name in stale:
+            files.pop(name)
+        write_json_atomic(
+            ckpt / _PROGRESS,
+            {
+                "key": config.key(),
+                "iteration": i,
+                "rng_state": state.rng_state,
+                "scores": scores,
+                "best": {k: v for k, v in best.items() if k != "model"},
+                "files": files,
+            },
+        )
+        for name in stale:  # only once the progress file no longer names them
+            (ckpt / name).unlink(missing_ok=True)
+        row = scores[-1]
         say(
-            f"DIDA seed {config.seed} delay {delay:g}s: iteration {it.iteration}/{config.dida.iterations}: "
+            f"DIDA seed {config.seed} delay {delay:g}s: iteration {i}/{config.dida.iterations}: "
             f"validation {row['validation_return_pct']:+.2f} %, {row['validation_trades_per_day']:.1f} trades/day, "
-            f"{it.rows:,} rows, fit {it.fit_s:.0f} s ({row['elapsed_s']:.0f} s)"
+            f"{row['buffer_rows']:,} rows, fit {row['fit_s']:.0f} s ({row['elapsed_s']:.0f} s)"
         )
 
     run_dida(
@@ -227,8 +346,9 @@ def train_dida_run(
         on_iteration=on_iteration,
         keep_tables=train_tables,
         extra={str(y): f for y, f in feats.items()},
+        resume=resumed.state if resumed else None,
+        on_state=on_state,
     )
-    final = config.folder(root)
     with staged_dir(final) as tmp:
         np.savez_compressed(tmp / "tables_train.npz", tables=np.stack(train_tables))
         for y in markets:
@@ -247,6 +367,7 @@ def train_dida_run(
             years=sorted(markets),
             train_years=train.years,
             expert_iteration=expert.iteration,
-            train_seconds=round(time.perf_counter() - started, 1),
+            train_seconds=scores[-1]["elapsed_s"] if scores else 0.0,
         )
+    shutil.rmtree(ckpt, ignore_errors=True)
     return read_dida_run(config, final)
