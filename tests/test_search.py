@@ -38,7 +38,9 @@ def test_search_checkpoints_resumes_and_summarises(eurusd_store, tmp_path):
     assert again == []  # a longer run of the same setting holds the shorter one
     summary = summarise(scores, (4,))
     assert len(summary) == 2
-    top = best_candidate(summary)
+    top = best_candidate(summary, min_seeds=1)
+    with pytest.raises(ConfigError):
+        best_candidate(summary)  # one seed is not enough to choose a default
     assert top["score"] == summary["score"].max()
     g = scores[scores["name"] == cands[0].name]
     assert summary.set_index("candidate").loc[

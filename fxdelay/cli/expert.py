@@ -123,6 +123,7 @@ def _search(a: argparse.Namespace) -> int:
             max_depth=int(lead["max_depth"]),
             min_child_weight=float(lead["min_child_weight"]),
             window=int(lead["window"]),
+            state=str(lead["state"]),
             iterations=a.stage2_iterations,
         )
         pipe.say(f"search stage 2 around {leader.setting} on seed {cfg.seeds[0]}")

@@ -48,6 +48,9 @@ class Candidate:
     min_child_weight: float = 2000.0
     window: int = 60
     iterations: int = 12
+    # "lags" (the last ``window`` one-minute changes), "returns" (cumulative changes over
+    # the market's ``returns_minutes``, window unused) or "lags+returns" (both)
+    state: str = "lags"
 
     def __post_init__(self) -> None:
         if self.window < 1 or self.max_depth < 1 or self.iterations < PLATEAU:
@@ -57,8 +60,9 @@ class Candidate:
 
     @property
     def setting(self) -> str:
-        """The name without the iteration count."""
-        return f"g{self.gamma:g}_d{self.max_depth}_mcw{self.min_child_weight:g}_w{self.window}"
+        """The name without the iteration count (the paper's lag state is unmarked)."""
+        s = f"g{self.gamma:g}_d{self.max_depth}_mcw{self.min_child_weight:g}_w{self.window}"
+        return s if self.state == "lags" else f"{s}_{self.state.replace('+', '-')}"
 
     @property
     def name(self) -> str:
@@ -71,13 +75,16 @@ class Candidate:
         return dataclasses.replace(base, gamma=self.gamma, iterations=self.iterations, xgb=xgb)
 
     def market(self, base: MarketConfig) -> MarketConfig:
-        return dataclasses.replace(base, window=self.window, delay_s=0.0)
+        """The base market with this state (set explicitly: the base's default state
+        must not leak into a candidate that names another)."""
+        return dataclasses.replace(base, window=self.window, state=self.state, delay_s=0.0)
 
 
 def default_grid(iterations: int = 12) -> list[Candidate]:
     """Stage 1 of the documented grid: the old default (gamma 0.9, depth 4,
-    min_child_weight 2000, window 60), then gamma and the state window changed one at a
-    time. The iteration counts ``4, 8, 12`` are read off every run. Small on purpose:
+    min_child_weight 2000, the paper's state of 60 one-minute lags), then gamma, the
+    lag window and the state (cumulative changes "returns", "lags+returns") changed one
+    at a time. The iteration counts ``4, 8, 12`` are read off every run. Small on purpose:
     the machine has two cores shared by five jobs."""
     base = Candidate(iterations=iterations)
     r = dataclasses.replace
@@ -87,12 +94,16 @@ def default_grid(iterations: int = 12) -> list[Candidate]:
         r(base, gamma=0.99),
         r(base, window=15),
         r(base, window=30),
+        r(base, state="returns"),
+        r(base, window=15, state="lags+returns"),
     ]
 
 
 def second_stage(leader: Candidate, iterations: int = 6) -> list[Candidate]:
-    """Stage 2: around stage 1's leader, the tree depth, min_child_weight and a shorter
-    window changed one at a time (``iterations`` each, scored on fewer seeds)."""
+    """Stage 2: around stage 1's leader, the tree depth, min_child_weight and (for a lag
+    state) a shorter window changed one at a time (``iterations`` each, scored on the
+    first seed only: exploratory; the default is chosen among settings scored on at
+    least two seeds, see :func:`best_candidate`)."""
     base = dataclasses.replace(leader, iterations=iterations)
     r = dataclasses.replace
     out = [
@@ -100,8 +111,9 @@ def second_stage(leader: Candidate, iterations: int = 6) -> list[Candidate]:
         r(base, max_depth=6),
         r(base, min_child_weight=500.0),
         r(base, min_child_weight=8000.0),
-        r(base, window=max(1, base.window // 3)),
     ]
+    if base.state != "returns":  # the window is part of the state only with lags
+        out.append(r(base, window=max(1, base.window // 3)))
     return [c for c in out if c.setting != leader.setting]
 
 
@@ -222,7 +234,8 @@ def load_search(folder: Path) -> pd.DataFrame:
     for path in sorted((Path(folder) / "runs").glob("*.json")):
         run = read_json(path)
         for r in run["scores"]:
-            rows.append({**run["candidate"], "name": run["name"], "seed": run["seed"], **r})
+            cand = {"state": "lags", **run["candidate"]}  # runs from before the state field
+            rows.append({**cand, "name": run["name"], "seed": run["seed"], **r})
     if not rows:
         raise ConfigError(f"no finished search runs under {folder}")
     return pd.DataFrame(rows)
@@ -260,6 +273,7 @@ def summarise(scores: pd.DataFrame, iteration_counts: Sequence[int] = (4, 8, 12)
                     "max_depth": int(first["max_depth"]),
                     "min_child_weight": first["min_child_weight"],
                     "window": int(first["window"]),
+                    "state": first["state"],
                     "iterations": k,
                     "seeds": len(per_seed),
                     "score": float(per_seed.mean()),
@@ -274,7 +288,9 @@ def summarise(scores: pd.DataFrame, iteration_counts: Sequence[int] = (4, 8, 12)
     return table
 
 
-def best_candidate(summary: pd.DataFrame, min_seeds: int = 1) -> pd.Series:
+def best_candidate(summary: pd.DataFrame, min_seeds: int = 2) -> pd.Series:
+    """The highest plateau score among rows resting on at least ``min_seeds`` seeds (one
+    seed's score swings by points between iterations: not enough to change a default)."""
     ok = summary[summary["seeds"] >= min_seeds]
     if ok.empty:
         raise ConfigError("no candidate has enough finished seeds to choose from")
