@@ -1,31 +1,39 @@
 """Speed and memory of the learners on the real training years (2016-2017, 07-17 UTC).
 
-Run: ``python benchmarks/bench_learning.py`` (store in ./data or $FXDELAY_DATA). Each
-case runs in its own process so that its peak memory (max RSS) is its own:
+Run: ``python benchmarks/bench_learning.py [CASE...]`` (store in ./data or
+$FXDELAY_DATA). Each case runs in its own process so that its peak memory (max RSS)
+is its own:
 
 - FQI iteration with the decomposition (3 regressors on one row per minute) vs the
   naive dataset (one regressor on nine (position, action) rows per minute);
-- DIDA iterations on the seed-0 expert's labels with the default boosted imitator
-  and with the paper's Extra Trees (200 trees, min_samples_split=100): fit, table
-  prediction (training minutes x 3 positions), model size.
+- DIDA iterations on the seed-0 expert's labels, for each imitator: fit, the action
+  tables of the training, validation and test years (what one DIDA iteration of
+  ``fxdelay backtest`` computes), wall and CPU seconds, the saved model's size and
+  the held-out (2018) agreement with the expert's labels;
+- the paper's exact setting (``RunConfig.paper()``: raw-lag state, 200 trees,
+  ``min_samples_split=100``, sqrt features, one forest) for one iteration, and the
+  ratio of the default Extra Trees iteration to it.
+
+Wall times depend on what else runs on the machine; CPU seconds less so.
 """
 
 from __future__ import annotations
 
 import json
-import pickle
 import resource
 import subprocess
 import sys
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
 
-def _markets():
+def _markets(state: str | None = None):
     from fxdelay.market import MarketConfig, build_market
 
-    cfg = MarketConfig()
+    cfg = MarketConfig() if state is None else MarketConfig(state=state)
     return build_market(cfg, (2016, 2017)), cfg
 
 
@@ -45,7 +53,8 @@ def case_fqi_nine_pairs() -> dict:
     from fxdelay.learning.fqi import ACTION_VALUES, XGBParams
 
     m, _ = _markets()
-    f = m.agent_features().reshape(-1, 61)
+    f = m.agent_features()
+    f = f.reshape(-1, f.shape[-1])
     ret, cost = m.returns_and_costs(0.0)
     a = ACTION_VALUES
     pos, act = np.meshgrid(a, a, indexing="ij")
@@ -64,44 +73,64 @@ def case_fqi_nine_pairs() -> dict:
     return {"rows": len(x), "s_per_iteration": time.perf_counter() - t}
 
 
-def case_dida(imitator: str, iterations: int) -> dict:
-    from fxdelay.learning.dida import DIDAConfig, run_dida
-    from fxdelay.pipeline import Pipeline
+def case_dida(which: str, iterations: int) -> dict:
+    import dataclasses
 
-    m, _ = _markets()
-    # the real seed-0 expert of the default configuration (trained first if not cached)
-    labels = Pipeline(progress=None).expert(0).label_table(m)
-    cfg = (
-        DIDAConfig(iterations=iterations)
-        if imitator == "xgboost"
-        else DIDAConfig.paper(iterations=iterations)
-    )
+    from fxdelay.learning.dida import DIDAConfig, imitation_agreement, run_dida
+    from fxdelay.pipeline import Pipeline, RunConfig
+
+    cfg = {
+        "xgboost": RunConfig(dida=DIDAConfig(imitator="xgboost")),
+        "extra-trees": RunConfig(dida=DIDAConfig(imitator="extra-trees")),
+        "paper": RunConfig.paper(),
+    }[which]
+    cfg = dataclasses.replace(cfg, dida=dataclasses.replace(cfg.dida, iterations=iterations))
+    pipe = Pipeline(cfg, progress=None)
+    train, val, test = pipe.market(cfg.train_years), pipe.market(2018), pipe.market(2019)
+    # the real seed-0 expert of this configuration (trained first if not cached)
+    expert = pipe.expert(0)
+    labels = expert.label_table(train)
+    val_labels = expert.label_table(val)
     rows = []
     size = {}
+    clock = [time.process_time()]
 
-    def cb(it, _tables):
+    def cb(it, tables):
+        cpu = time.process_time() - clock[0]
+        with tempfile.TemporaryDirectory() as d:
+            it.model.save(Path(d))
+            mb = sum(p.stat().st_size for p in Path(d).iterdir()) / 1e6
+        agree = imitation_agreement(tables["val"], val_labels, 1)
         rows.append(
             {
                 "iteration": it.iteration,
                 "rows": it.rows,
                 "fit_s": round(it.fit_s, 1),
-                "predict_s": round(it.predict_s, 1),
+                "tables_s": round(it.predict_s, 1),
+                "cpu_s": round(cpu, 1),
+                "model_mb": round(mb, 2),
+                **{k: round(v, 4) for k, v in agree.items()},
             }
         )
-        size["model_mb"] = (
-            len(pickle.dumps(it.model.booster.save_raw() if imitator == "xgboost" else it.model))
-            / 1e6
-        )
+        clock[0] = time.process_time()
 
-    run_dida(m.agent_features(), labels, cfg, 1, on_iteration=cb)
-    return {"iterations": rows, **size}
+    run_dida(
+        train.agent_features(),
+        labels,
+        cfg.dida,
+        1,
+        on_iteration=cb,
+        extra={"val": val.agent_features(), "test": test.agent_features()},
+    )
+    return {"config": cfg.dida.describe(), "state": cfg.market.state, "iterations": rows, **size}
 
 
 CASES = {
     "fqi-decomposed": lambda: case_fqi_decomposed(),
     "fqi-nine-pairs": lambda: case_fqi_nine_pairs(),
     "dida-xgboost": lambda: case_dida("xgboost", 5),
-    "dida-extra-trees": lambda: case_dida("extra-trees", 2),
+    "dida-extra-trees": lambda: case_dida("extra-trees", 5),
+    "dida-paper": lambda: case_dida("paper", 1),
 }
 
 
@@ -130,6 +159,17 @@ def main() -> None:
             f"{d['peak_rss_gb']:.2f} GB peak) vs nine pairs {n['s_per_iteration']:.1f} s ({n['rows']:,} rows, "
             f"{n['peak_rss_gb']:.2f} GB peak): {n['s_per_iteration'] / d['s_per_iteration']:.1f}x time, "
             f"{n['peak_rss_gb'] / d['peak_rss_gb']:.1f}x memory"
+        )
+
+    if "dida-extra-trees" in results and "dida-paper" in results:
+        e, p = results["dida-extra-trees"]["iterations"], results["dida-paper"]["iterations"][0]
+        it = lambda r: r["fit_s"] + r["tables_s"]  # noqa: E731
+        mean = sum(map(it, e)) / len(e)
+        print(
+            f"DIDA iteration, Extra Trees default vs the paper's setting: {mean:.1f} s vs "
+            f"{it(p):.1f} s wall ({it(p) / mean:.1f}x faster), model {e[-1]['model_mb']:.1f} MB "
+            f"vs {p['model_mb']:.1f} MB, held-out agreement (own path) "
+            f"{e[-1]['agreement_own_path']:.3f} vs {p['agreement_own_path']:.3f}"
         )
 
 

@@ -27,6 +27,7 @@ from fxdelay.learning.dida import DIDAConfig
 from fxdelay.learning.dida_run import DIDARun, DIDARunConfig, load_dida_run, train_dida_run
 from fxdelay.learning.expert import Expert, ExpertConfig, expert_dir, load_expert, train_expert
 from fxdelay.learning.fqi import FQIConfig
+from fxdelay.learning.imitators import imitator_names
 from fxdelay.market.config import MarketConfig
 from fxdelay.market.market import Market, build_market
 
@@ -56,6 +57,13 @@ class RunConfig:
             raise ConfigError(f"validation year {self.validation_year} is also a training year")
         if not self.seeds:
             raise ConfigError("at least one seed is needed")
+
+    @classmethod
+    def paper(cls, **changes) -> RunConfig:
+        """The paper's trading setting: its state (60 raw one-minute changes) for the
+        expert and DIDA, and its Extra Trees (``DIDAConfig.paper``)."""
+        market = dataclasses.replace(changes.pop("market", MarketConfig()), state="lags")
+        return cls(market=market, dida=DIDAConfig.paper(), **changes)
 
     @property
     def expert(self) -> ExpertConfig:
@@ -167,12 +175,10 @@ class Pipeline:
         )
 
     # -- evaluation ----------------------------------------------------------------------
-    def dida_table(self, run: DIDARun, year: int, iteration: int | None = None) -> np.ndarray:
-        if year in self.config.train_years:
-            raise ConfigError("DIDA's tables on a training year are the 'train' tables of the run")
-        if run.has_year(year):
-            return run.table(year, iteration)
-        return run.predict_year(self.market(year), iteration)
+    def dida_table(self, run: DIDARun, year: int | str, iteration: int | None = None) -> np.ndarray:
+        """DIDA's action table for ``year`` at ``iteration`` (see ``DIDARun.action_table``,
+        the one place that decides it); a year the run did not tabulate is built here."""
+        return run.action_table(year, iteration, market=lambda: self.market(year))
 
     def evaluate_year(self, year: int, delays: Sequence[float] | None = None) -> YearResults:
         """Backtest ``year`` for every seed: expert without delay, expert naive under the
@@ -224,7 +230,76 @@ class Pipeline:
         comparison = compare_year(
             {k: r.daily.to_numpy() for k, r in results.items()}, cfg.seeds, cfg.bootstrap
         )
-        return YearResults(year, cfg, market, results, runs, experts, sweep, comparison, runs0)
+        yr = YearResults(year, cfg, market, results, runs, experts, sweep, comparison, runs0)
+        yr.imitators = self.imitator_comparison(year, runs)
+        return yr
+
+    def imitator_runs(self, seed: int, delay_s: float | None = None) -> dict[str, DIDARun]:
+        """The finished DIDA runs of ``seed`` for every registered imitator (each with
+        its default parameters, otherwise this configuration), trained or not: nothing
+        is trained here."""
+        base = self.config.dida_run(seed, delay_s)
+        out: dict[str, DIDARun] = {}
+        for name in imitator_names():
+            dida = base.dida
+            if name != dida.imitator:
+                threads = getattr(dida.params, "threads", 2)
+                dida = dataclasses.replace(dida, imitator=name, params=None).with_threads(threads)
+            try:
+                run = load_dida_run(dataclasses.replace(base, dida=dida), self.root)
+            except ModelError:
+                run = None
+            if run is not None:
+                out[name] = run
+        return out
+
+    def imitator_comparison(
+        self, year: int, runs: dict[int, DIDARun]
+    ) -> dict[str, dict[int, DIDARun]] | None:
+        """Every imitator's runs for the configured seeds, when more than one imitator
+        has finished runs for every seed of this expert and market (else None)."""
+        found: dict[str, dict[int, DIDARun]] = {}
+        for seed in self.config.seeds:
+            for name, run in self.imitator_runs(seed).items():
+                found.setdefault(name, {})[seed] = (
+                    runs[seed] if name == self.config.dida.imitator else run
+                )
+        both = {n: r for n, r in found.items() if set(r) == set(self.config.seeds)}
+        return both if len(both) > 1 else None
+
+    def imitator_table(self, year: int, imitators: dict[str, dict[int, DIDARun]]) -> pd.DataFrame:
+        """One row per imitator and seed: the test year's return and trades/day under the
+        delay, the selected iteration with its validation return and held-out agreement,
+        time per iteration and disk."""
+        market = self.market(year)
+        delay = self.config.market.delay_s
+        rows = []
+        for name, by_seed in imitators.items():
+            for seed, run in sorted(by_seed.items()):
+                res = run_backtest(market, self.dida_table(run, year), delay_s=delay)
+                sc = pd.DataFrame(run.scores)
+                sel = sc[sc["iteration"] == run.selected].iloc[0]
+                rows.append(
+                    {
+                        "imitator": name,
+                        "seed": seed,
+                        f"return_{year}_pct": float(res.stats["Return [%]"]),
+                        f"trades_per_day_{year}": float(res.stats["Trades per Day"]),
+                        "selected_iteration": run.selected,
+                        "validation_return_pct": float(sel["validation_return_pct"]),
+                        "validation_trades_per_day": float(sel["validation_trades_per_day"]),
+                        "agreement_expert_path": float(
+                            sel.get("validation_agreement_expert_path", np.nan)
+                        ),
+                        "agreement_own_path": float(
+                            sel.get("validation_agreement_own_path", np.nan)
+                        ),
+                        "fit_s_per_iteration": float(sc["fit_s"].mean()),
+                        "tables_s_per_iteration": float(sc["predict_s"].mean()),
+                        "disk_mb": run.disk_bytes() / 1e6,
+                    }
+                )
+        return pd.DataFrame(rows)
 
     def imitator0_table(self, run0: DIDARun, year: int, delay_s: float) -> np.ndarray:
         """The 0-s imitator's table, widened to the pending actions of ``delay_s``: it
@@ -283,6 +358,8 @@ class YearResults:
     comparison: YearComparison | None = None
     runs0: dict[int, DIDARun] = field(default_factory=dict)  # the 0-s imitators (decomposition)
     spreads: pd.DataFrame | None = None  # spread sensitivity table (see spread_sensitivity)
+    # every imitator's runs, when runs with more than one exist (side by side in the report)
+    imitators: dict[str, dict[int, DIDARun]] | None = None
 
     def stats_table(self) -> pd.DataFrame:
         return pd.DataFrame({k: r.stats for k, r in self.results.items()}).T

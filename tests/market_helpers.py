@@ -41,6 +41,7 @@ def constant_market(
         session_start="07:00",
         session_end=f"07:{steps:02d}",
         window=3,
+        state="lags",
     )
     return build_market(cfg, bars=bars)
 
@@ -54,6 +55,11 @@ def ramp_market(delay_s: float = 10.0, spread: float = 0.0):
     closes = opens + 6e-4  # every bar rises 6 pips, open to close; next opens where it closed
     bars = bars_frame(opens, closes)
     cfg = MarketConfig(
-        spread=spread, delay_s=delay_s, session_start="07:00", session_end="07:03", window=3
+        spread=spread,
+        delay_s=delay_s,
+        session_start="07:00",
+        session_end="07:03",
+        window=3,
+        state="lags",
     )
     return build_market(cfg, bars=bars), bars

@@ -13,7 +13,7 @@ from fxdelay.market.env import ACTIONS, FXTradingEnv
 
 @pytest.fixture(scope="module")
 def market(eurusd_store):
-    return build_market(MarketConfig(), 2019, data_dir=eurusd_store)
+    return build_market(MarketConfig(state="lags"), 2019, data_dir=eurusd_store)
 
 
 def test_passes_gymnasium_env_checker(market):

@@ -115,7 +115,7 @@ def test_decomposition_matches_plain_fqi_on_real_data(eurusd_store):
     from fxdelay.market import MarketConfig, build_market
 
     # a 1-pip spread: the position term (~0.45 bp) dwarfs the learners' float32 noise
-    cfg = MarketConfig(session_start="07:00", session_end="07:20", spread=1e-4)
+    cfg = MarketConfig(session_start="07:00", session_end="07:20", spread=1e-4, state="lags")
     m = build_market(cfg, 2019, data_dir=eurusd_store)
     f = m.agent_features()
     # a discrete state so that both learners are exact: signs of the last two moves, minute

@@ -19,7 +19,7 @@ def bars2019(eurusd_store):
 
 @pytest.fixture(scope="module")
 def market2019(eurusd_store):
-    return build_market(MarketConfig(), 2019, data_dir=eurusd_store)
+    return build_market(MarketConfig(state="lags"), 2019, data_dir=eurusd_store)
 
 
 def test_sessions_of_2019(market2019):
@@ -63,10 +63,31 @@ def test_feature_tables_shape_dtype_and_content(market2019, bars2019):
     assert f[d, 150, 60] == pytest.approx(9.5)
 
 
-@pytest.mark.parametrize("delay_s", [0.0, 10.0, 90.0])
-def test_no_feature_or_decision_uses_the_future(bars2019, delay_s):
+def test_returns_state_is_the_change_over_each_horizon(bars2019, market2019):
+    """The "returns" state: the bid change over the last 1, 2, ..., 60 minutes, i.e. sums
+    of the lag window, plus the hour; "lags+returns" puts both side by side."""
+    cfg = MarketConfig(state="returns")
+    m = build_market(cfg, 2019, bars=bars2019)
+    f = m.agent_features()
+    assert f.shape == (259, 600, len(cfg.returns_minutes) + 1) and f.dtype == np.float32
+    assert m.feature_names() == [f"ret_{k}m" for k in cfg.returns_minutes] + ["hour"]
+    lags = market2019.agent_features()[..., :60].astype(np.float64)
+    for i, k in enumerate(cfg.returns_minutes):
+        np.testing.assert_allclose(f[..., i], lags[..., 60 - k :].sum(-1), atol=1e-4)
+    np.testing.assert_array_equal(f[..., -1], market2019.agent_features()[..., -1])
+    both = build_market(MarketConfig(state="lags+returns"), 2019, bars=bars2019).agent_features()
+    np.testing.assert_array_equal(both[..., :60], market2019.agent_features()[..., :60])
+    np.testing.assert_array_equal(both[..., 60:], f)
+    with pytest.raises(ConfigError, match="state"):
+        MarketConfig(state="candles")
+
+
+@pytest.mark.parametrize(
+    "delay_s, state", [(0.0, "lags"), (10.0, "lags"), (90.0, "lags"), (10.0, "lags+returns")]
+)
+def test_no_feature_or_decision_uses_the_future(bars2019, delay_s, state):
     """Scramble every price from an instant on; nothing known before it may change."""
-    cfg = MarketConfig(delay_s=delay_s)
+    cfg = MarketConfig(delay_s=delay_s, state=state)
     cut = pd.Timestamp("2019-06-12 11:17", tz="UTC")
     base = build_market(cfg, 2019, bars=bars2019)
     shifted = bars2019.copy()
@@ -106,6 +127,7 @@ def test_fine_price_model_uses_exact_prices():
         session_start="07:00",
         session_end="07:03",
         window=3,
+        state="lags",
         price_model="fine",
         spread=0.0,
     )
@@ -118,7 +140,12 @@ def test_fine_price_model_uses_exact_prices():
 def test_spread_from_data_column():
     bars = bars_frame(np.full(20, 1.1), np.full(20, 1.1), spread=np.linspace(1e-5, 2e-5, 20))
     cfg = MarketConfig(
-        spread="data", delay_s=10, session_start="07:00", session_end="07:03", window=3
+        spread="data",
+        delay_s=10,
+        session_start="07:00",
+        session_end="07:03",
+        window=3,
+        state="lags",
     )
     m = build_market(cfg, bars=bars)
     assert m.fill_spread()[0, 0] == pytest.approx(bars["spread"].iloc[5])

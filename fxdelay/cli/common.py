@@ -9,9 +9,10 @@ import sys
 
 from fxdelay.backtest.uncertainty import BootstrapConfig
 from fxdelay.common.errors import ConfigError
-from fxdelay.learning.dida import BoostedParams, DIDAConfig, ExtraTreesParams
+from fxdelay.learning.dida import DIDAConfig
 from fxdelay.learning.fqi import FQIConfig, XGBParams
-from fxdelay.market.config import MarketConfig
+from fxdelay.learning.imitators import imitator_names
+from fxdelay.market.config import STATES, MarketConfig
 from fxdelay.pipeline import RunConfig
 
 D = RunConfig()
@@ -57,6 +58,14 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
         choices=["linear"],
         help="intra-bar price model",
     )
+    g.add_argument(
+        "--state",
+        default=D.market.state,
+        choices=list(STATES),
+        help=f"state of the expert and of DIDA besides the hour (default {D.market.state}): "
+        "'lags' = the last 60 one-minute bid changes (the paper's), 'returns' = the bid change "
+        "over the last 1, 2, 3, 5, 10, 20, 30 and 60 minutes, 'lags+returns' = both",
+    )
     g = p.add_argument_group("learning")
     g.add_argument(
         "--train",
@@ -84,10 +93,11 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--dida-iterations", type=int, default=D.dida.iterations)
     g.add_argument(
         "--imitator",
-        choices=["xgboost", "extra-trees"],
+        choices=imitator_names(),
         default=D.dida.imitator,
-        help="DIDA's classifier: boosted trees continued across iterations (default), or the "
-        "paper's Extra Trees (200 trees, min_samples_split=100; about an hour per seed here)",
+        help=f"DIDA's classifier (default {D.dida.imitator}): 'extra-trees' (Extra Trees, "
+        "refitted each iteration, as in the paper) or 'xgboost' (boosted trees continued "
+        "across iterations); README compares them",
     )
     g.add_argument(
         "--beta",
@@ -145,19 +155,15 @@ def run_config_from_args(a: argparse.Namespace) -> RunConfig:
         session_start=start,
         session_end=end,
         price_model=a.price_model,
+        state=a.state,
     )
     fqi = FQIConfig(
         gamma=a.gamma,
         iterations=a.fqi_iterations,
         xgb=dataclasses.replace(XGBParams(), nthread=a.threads),
     )
-    dida = DIDAConfig(
-        iterations=a.dida_iterations,
-        beta=a.beta,
-        imitator=a.imitator,
-        trees=dataclasses.replace(ExtraTreesParams(), n_jobs=a.threads),
-        boosted=dataclasses.replace(BoostedParams(), nthread=a.threads),
-    )
+    dida = DIDAConfig(iterations=a.dida_iterations, beta=a.beta, imitator=a.imitator)
+    dida = dida.with_threads(a.threads)
     return RunConfig(
         market=market,
         fqi=fqi,

@@ -8,7 +8,6 @@ from pathlib import Path
 
 from fxdelay.backtest.engine import rollout
 from fxdelay.cli.common import add_run_options, run_config_from_args
-from fxdelay.common.errors import ConfigError
 from fxdelay.pipeline import Pipeline
 from fxdelay.reports.heatmap import plot_policy_heatmap
 
@@ -45,14 +44,7 @@ def _heatmap(a: argparse.Namespace) -> int:
         title = f"FQI expert, {a.year} (seed {a.seed}, no delay)"
     else:
         run = pipe.dida(a.seed)
-        if a.year in cfg.train_years:
-            if len(cfg.train_years) > 1:
-                raise ConfigError(
-                    "DIDA's training tables cover all training years together; pick a test or validation year"
-                )
-            table = run.table("train", a.iteration)
-        else:
-            table = pipe.dida_table(run, a.year, a.iteration)
+        table = pipe.dida_table(run, a.year, a.iteration)
         acts, _ = rollout(table, cfg.market.n_pending)
         title = f"DIDA iteration {a.iteration or run.selected}, {a.year} (seed {a.seed}, {cfg.market.delay_s:g}s)"
     out = Path(a.out) if a.out else pipe.root / f"heatmap_{a.policy}_{a.year}.png"

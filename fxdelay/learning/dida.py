@@ -14,111 +14,70 @@ routine is ``1, 0, 0, ...``: the expert's own rollout first, the imitator's afte
 adds the visits, fits the imitator on the whole buffer, and scores the new
 imitator under the delay on the validation year.
 
-Two imitators:
-
-- ``extra-trees``: the paper's Extra Trees, refitted from scratch each iteration.
-  On the real data it barely beats "keep the position" (it reaches 81-84 % agreement
-  with the expert where the expert's own rule scores 91 %): random axis-aligned
-  splits approximate the expert's additive mean-reversion rule poorly. A fit of the
-  paper's forest also takes minutes per iteration on two cores.
-- ``xgboost`` (default): gradient-boosted trees that *continue* from the previous
-  iteration, adding a few rounds fitted on the grown buffer. Iteration i's model is
-  the first ``i * rounds`` rounds of the final booster, so one small file holds
-  every iteration's policy. 88 % agreement, seconds per iteration.
+The imitator is any class of :mod:`fxdelay.learning.imitators` (Extra Trees, as in
+the paper, or boosted trees continued across iterations), chosen by name there.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
-import xgboost as xgb
-from sklearn.ensemble import ExtraTreesClassifier
 
 from fxdelay.backtest.engine import n_histories, rollout
 from fxdelay.common.errors import ConfigError
-from fxdelay.learning.fqi import hist_tree_params
-
-
-@dataclass(frozen=True)
-class ExtraTreesParams:
-    """The paper's forest is ``n_estimators=200, min_samples_split=100``; see
-    :meth:`DIDAConfig.paper` and the README for what the faster default costs."""
-
-    n_estimators: int = 200
-    min_samples_split: int = 100
-    min_samples_leaf: int = 1
-    max_features: str | float | int = "sqrt"
-    max_depth: int | None = None
-    n_jobs: int = 2
-
-    @classmethod
-    def paper(cls) -> ExtraTreesParams:
-        """The paper's setting: 200 trees, ``min_samples_split=100``, unlimited depth."""
-        return cls(n_estimators=200, min_samples_split=100, min_samples_leaf=1, max_features="sqrt")
-
-    def make(self, seed: int) -> ExtraTreesClassifier:
-        return ExtraTreesClassifier(
-            n_estimators=self.n_estimators,
-            min_samples_split=self.min_samples_split,
-            min_samples_leaf=self.min_samples_leaf,
-            max_features=self.max_features,
-            max_depth=self.max_depth,
-            n_jobs=self.n_jobs,
-            random_state=seed,
-        )
-
-
-@dataclass(frozen=True)
-class BoostedParams:
-    """The boosted imitator: ``rounds`` more XGBoost rounds per DIDA iteration."""
-
-    rounds: int = 10
-    max_depth: int = 6
-    learning_rate: float = 0.2
-    min_child_weight: float = 50.0
-    subsample: float = 0.8
-    colsample_bytree: float = 0.8
-    nthread: int = 2
-    max_bin: int = 256
-
-    def booster_params(self, seed: int) -> dict:
-        return {
-            "objective": "multi:softprob",
-            "num_class": 3,
-            "base_score": 0.5,  # one constant for every class: margins of round ranges add up
-            **hist_tree_params(self, seed),
-        }
-
-
-IMITATORS = ("xgboost", "extra-trees")
+from fxdelay.learning.imitators import (
+    BoostedParams,
+    ExtraTreesParams,
+    FeatureBlock,
+    Imitator,
+    describe_imitator,
+    history_features,
+    imitator_class,
+    make_imitator,
+)
 
 
 @dataclass(frozen=True)
 class DIDAConfig:
+    """DIDA's settings. ``params`` are the imitator's own (its registry class's
+    ``Params``); left out, that class's defaults."""
+
     iterations: int = 30
     beta: str = "paper"  # "paper" (1, 0, 0, ...), "linear" (1 -> 0), "exponential"
     beta_decay: float = 0.5  # for "exponential": beta_i = decay ** (i - 1)
     imitator: str = "xgboost"
-    boosted: BoostedParams = field(default_factory=BoostedParams)
-    trees: ExtraTreesParams = field(default_factory=ExtraTreesParams)
+    params: object = None
 
     def __post_init__(self) -> None:
         if self.iterations < 1:
             raise ConfigError("DIDA needs at least one iteration")
         if self.beta not in ("paper", "linear", "exponential"):
             raise ConfigError(f"unknown beta routine {self.beta!r} (paper, linear, exponential)")
-        if self.imitator not in IMITATORS:
+        cls = imitator_class(self.imitator)
+        if self.params is None:
+            object.__setattr__(self, "params", cls.Params())
+        elif not isinstance(self.params, cls.Params):
             raise ConfigError(
-                f"unknown imitator {self.imitator!r} (choose {' or '.join(IMITATORS)})"
+                f"imitator {self.imitator!r} takes {cls.Params.__name__}, "
+                f"not {type(self.params).__name__}"
             )
 
     @classmethod
     def paper(cls, **changes) -> DIDAConfig:
-        """The paper's trading setting: Extra Trees (200, min_samples_split=100), 30 iterations."""
-        return cls(imitator="extra-trees", trees=ExtraTreesParams.paper(), **changes)
+        """The paper's trading setting: Extra Trees (200 trees, min_samples_split=100,
+        sqrt features, one forest), 30 iterations. The paper's state, the 60 raw
+        one-minute changes, is the market's ``state="lags"`` (see ``RunConfig.paper``)."""
+        return cls(imitator="extra-trees", params=ExtraTreesParams.paper(), **changes)
+
+    def with_threads(self, threads: int) -> DIDAConfig:
+        return dataclasses.replace(self, params=dataclasses.replace(self.params, threads=threads))
+
+    def describe(self) -> str:
+        return describe_imitator(self.imitator, self.params)
 
     def betas(self) -> np.ndarray:
         i = np.arange(1, self.iterations + 1)
@@ -129,13 +88,6 @@ class DIDAConfig:
         return self.beta_decay ** (i - 1)
 
 
-def history_features(n_pending: int) -> np.ndarray:
-    """``(3**n, n)`` the previous actions (newest first) encoded by each history index."""
-    h = np.arange(n_histories(n_pending))
-    cols = [(h // 3 ** (n_pending - 1 - i)) % 3 - 1 for i in range(n_pending)]
-    return np.stack(cols, axis=1).astype(np.float32)
-
-
 def expand_to_histories(table3: np.ndarray, n_pending: int) -> np.ndarray:
     """A ``(D, N, 3)`` table indexed by the last action to ``(D, N, 3**n)``."""
     if n_pending == 1:
@@ -144,79 +96,24 @@ def expand_to_histories(table3: np.ndarray, n_pending: int) -> np.ndarray:
     return table3[:, :, last]
 
 
-class BoostedPolicy:
-    """The first ``rounds`` rounds of a multi-class booster, as a classifier of actions."""
-
-    def __init__(self, booster: xgb.Booster, rounds: int) -> None:
-        self.booster = booster
-        self.rounds = rounds
-
-    def predict(self, x: np.ndarray) -> np.ndarray:
-        p = self.booster.inplace_predict(x, iteration_range=(0, self.rounds))
-        return (np.argmax(p, axis=1) - 1).astype(np.int8)
-
-
-class _Imitator:
-    """Fits iteration after iteration; the boosted one continues its booster."""
-
-    def __init__(self, config: DIDAConfig, seed: int) -> None:
-        self.config = config
-        self.seed = seed
-        self.booster: xgb.Booster | None = None
-
-    def fit(self, i: int, x: np.ndarray, y: np.ndarray, w: np.ndarray):
-        if self.config.imitator == "extra-trees":
-            model = self.config.trees.make(self.seed * 1000 + i)
-            model.fit(x, y, sample_weight=w)
-            return model
-        b = self.config.boosted
-        dm = xgb.DMatrix(x, label=(y.astype(np.int64) + 1), weight=w)
-        self.booster = xgb.train(
-            b.booster_params(self.seed), dm, num_boost_round=b.rounds, xgb_model=self.booster
-        )
-        return BoostedPolicy(self.booster, i * b.rounds)
-
-
-def _history_rows(features: np.ndarray, n_pending: int) -> np.ndarray:
-    """``(D * N * 3**n, F + n)`` every minute's features with every history, history-minor."""
-    d, n, f = features.shape
-    hist = history_features(n_pending)
-    x = np.empty((d * n, len(hist), f + n_pending), dtype=np.float32)
-    x[:, :, :f] = features.reshape(-1, 1, f)
-    x[:, :, f:] = hist[None]
-    return x.reshape(-1, f + n_pending)
-
-
-def predict_table(model, features: np.ndarray, n_pending: int) -> np.ndarray:
+def predict_table(imitator: Imitator, features: np.ndarray, n_pending: int) -> np.ndarray:
     """``(D, N, 3**n)`` the imitator's action for every minute and every history."""
-    return TablePredictor(features, n_pending)(model)
+    return imitator.table(FeatureBlock(features, n_pending))
 
 
-class TablePredictor:
-    """An imitator's table on fixed features, iteration after iteration.
-
-    The rows (every minute x every history) are built once. For the boosted imitator
-    the class margins are kept and only the rounds added since the last call are
-    evaluated, so an iteration's prediction costs the same at iteration 30 as at 1.
-    """
-
-    def __init__(self, features: np.ndarray, n_pending: int) -> None:
-        self.shape = (*features.shape[:2], n_histories(n_pending))
-        self.x = _history_rows(features, n_pending)
-        self.margin: np.ndarray | None = None
-        self.rounds = 0
-
-    def __call__(self, model) -> np.ndarray:
-        if isinstance(model, BoostedPolicy) and model.rounds >= self.rounds:
-            if model.rounds > self.rounds or self.margin is None:
-                inc = model.booster.inplace_predict(
-                    self.x, iteration_range=(self.rounds, model.rounds), predict_type="margin"
-                )
-                # each range carries the (class-independent) base score once: argmax unchanged
-                self.margin = inc if self.margin is None else self.margin + inc
-                self.rounds = model.rounds
-            return (np.argmax(self.margin, axis=1) - 1).astype(np.int8).reshape(self.shape)
-        return model.predict(self.x).astype(np.int8).reshape(self.shape)
+def imitation_agreement(table: np.ndarray, labels: np.ndarray, n_pending: int) -> dict:
+    """How well an imitator's table matches the expert's labels ``(D, N, 3**n)``:
+    along the expert's own trajectory (the rows DIDA's first iteration learns from),
+    along the imitator's trajectory (the rows it will actually meet)."""
+    e_acts, e_hist = rollout(labels, n_pending)
+    e_hist = e_hist[..., None].astype(np.int64)
+    on_expert = np.take_along_axis(table, e_hist, -1)[..., 0] == e_acts
+    acts, hist = rollout(table, n_pending)
+    own = acts == np.take_along_axis(labels, hist[..., None].astype(np.int64), -1)[..., 0]
+    return {
+        "agreement_expert_path": float(on_expert.mean()),
+        "agreement_own_path": float(own.mean()),
+    }
 
 
 def sample_rollout(
@@ -245,7 +142,7 @@ class DIDAIteration:
     weight: int  # visits in the buffer
     fit_s: float
     predict_s: float
-    model: object  # ExtraTreesClassifier or BoostedPolicy
+    model: Imitator  # this iteration's imitator (a snapshot, unchanged by later fits)
 
 
 def run_dida(
@@ -275,12 +172,11 @@ def run_dida(
         )
     rng = np.random.default_rng(seed)
     weights = np.zeros(labels.shape, dtype=np.int32)
-    hist_feat = history_features(n_pending)
     flat_feat = features.reshape(-1, f)
     imitator: np.ndarray | None = None
-    learner = _Imitator(config, seed)
-    train_pred = TablePredictor(features, n_pending)
-    extra_pred = {k: TablePredictor(v, n_pending) for k, v in (extra or {}).items()}
+    learner = make_imitator(config.imitator, config.params, seed, n_pending)
+    train_block = FeatureBlock(features, n_pending)
+    blocks = {k: FeatureBlock(v, n_pending) for k, v in (extra or {}).items()}
     out: list[DIDAIteration] = []
     for i, beta in enumerate(config.betas(), start=1):
         _, visited = sample_rollout(labels, imitator, float(beta), n_pending, rng)
@@ -288,22 +184,21 @@ def run_dida(
         np.add.at(weights, (dd.ravel(), jj.ravel(), visited.ravel().astype(np.int64)), 1)
         idx = np.flatnonzero(weights.reshape(-1))
         minute, h = np.divmod(idx, labels.shape[2])
-        x = np.empty((len(idx), f + n_pending), dtype=np.float32)
-        x[:, :f] = flat_feat[minute]
-        x[:, f:] = hist_feat[h]
+        x = np.ascontiguousarray(flat_feat[minute], dtype=np.float32)
         y = labels.reshape(-1)[idx]
         w = weights.reshape(-1)[idx].astype(np.float64)
         t0 = time.perf_counter()
-        model = learner.fit(i, x, y, w)
+        learner.fit(i, x, h, y, w)
         fit_s = time.perf_counter() - t0
         del x
         t0 = time.perf_counter()
-        imitator = train_pred(model)
-        tables = {k: p(model) for k, p in extra_pred.items()}
+        imitator = learner.table(train_block)
+        tables = {k: learner.table(b) for k, b in blocks.items()}
         pred_s = time.perf_counter() - t0
         if keep_tables is not None:
             keep_tables.append(imitator)
-        it = DIDAIteration(i, float(beta), len(idx), int(w.sum()), fit_s, pred_s, model)
+        snap = learner.snapshot()
+        it = DIDAIteration(i, float(beta), len(idx), int(w.sum()), fit_s, pred_s, snap)
         if on_iteration is not None:
             on_iteration(it, tables)
         it.model = None  # type: ignore[assignment]  # the caller keeps what it needs
@@ -313,13 +208,12 @@ def run_dida(
 
 __all__ = [
     "BoostedParams",
-    "BoostedPolicy",
     "DIDAConfig",
     "DIDAIteration",
     "ExtraTreesParams",
     "expand_to_histories",
     "history_features",
-    "TablePredictor",
+    "imitation_agreement",
     "predict_table",
     "run_dida",
 ]

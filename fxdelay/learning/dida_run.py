@@ -16,9 +16,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import joblib
 import numpy as np
-import xgboost as xgb
 
 from fxdelay.backtest.engine import run_backtest
 from fxdelay.common.errors import ModelError
@@ -31,13 +29,14 @@ from fxdelay.common.manifest import (
     write_manifest,
 )
 from fxdelay.learning.dida import (
-    BoostedPolicy,
     DIDAConfig,
     expand_to_histories,
+    imitation_agreement,
     predict_table,
     run_dida,
 )
 from fxdelay.learning.expert import Expert, ExpertConfig
+from fxdelay.learning.imitators import imitator_class, load_imitator
 from fxdelay.market.market import Market
 
 
@@ -55,8 +54,7 @@ class DIDARunConfig:
             "delay_s": self.delay_s,
             "seed": self.seed,
         }
-        d["dida"]["trees"].pop("n_jobs", None)
-        d["dida"]["boosted"].pop("nthread", None)
+        d["dida"]["params"].pop("threads", None)  # threads change speed, not the model
         return d
 
     def folder(self, root: Path) -> Path:
@@ -82,29 +80,55 @@ class DIDARun:
         with np.load(path) as z:
             return z["tables"]
 
-    def table(self, year: int | str, iteration: int | None = None) -> np.ndarray:
-        return self.tables(year)[(iteration or self.selected) - 1]
-
-    def has_year(self, year: int) -> bool:
+    def has_year(self, year: int | str) -> bool:
         return (self.folder / f"tables_{year}.npz").exists()
+
+    def action_table(
+        self,
+        year: int | str,
+        iteration: int | None = None,
+        market: Callable[[], Market] | None = None,
+    ) -> np.ndarray:
+        """DIDA's action table ``(D, N, 3**n)`` for ``year`` at ``iteration`` (default:
+        the selected one); the one place that decides where it comes from.
+
+        ``"train"`` (or the only training year) is the training tables; a year
+        tabulated at training time is read from disk; any other year is predicted
+        with the kept model, on the market ``market()`` builds.
+        """
+        k = iteration or self.selected
+        if not 1 <= k <= self.config.dida.iterations:
+            raise ModelError(
+                f"DIDA run {self.folder} has iterations 1-{self.config.dida.iterations}, not {k}"
+            )
+        train_years = tuple(self.config.expert.train_years)
+        if year != "train" and int(year) in train_years:
+            if len(train_years) > 1:
+                raise ModelError(
+                    "DIDA's training tables cover all training years together "
+                    f"({', '.join(map(str, train_years))}); pick a test or validation year"
+                )
+            year = "train"
+        if self.has_year(year):
+            return self.tables(year)[k - 1]
+        if market is None:
+            raise ModelError(f"DIDA run {self.folder} has no action tables for {year}")
+        m = market()
+        n_pending = m.config.with_delay(self.config.delay_s).n_pending
+        return predict_table(self.model(k), m.agent_features(), n_pending)
+
+    def table(self, year: int | str, iteration: int | None = None) -> np.ndarray:
+        return self.action_table(year, iteration)
 
     def model(self, iteration: int | None = None):
         """The imitator of an iteration (default: the selected one), loaded from disk."""
         k = iteration or self.selected
-        boosted = self.folder / "imitator.ubj"
-        if boosted.exists():
-            booster = xgb.Booster()
-            booster.load_model(boosted)
-            return BoostedPolicy(booster, k * self.config.dida.boosted.rounds)
-        forest = self.folder / "model_selected.joblib"
-        if forest.exists() and k == self.selected:
-            return joblib.load(forest)
-        raise ModelError(f"DIDA run {self.folder} kept no model for iteration {k}")
+        d = self.config.dida
+        n_pending = self.config.expert.market.with_delay(self.config.delay_s).n_pending
+        return load_imitator(d.imitator, self.folder, d.params, self.config.seed, n_pending, k)
 
-    def predict_year(self, market: Market, iteration: int | None = None) -> np.ndarray:
-        """An iteration's table on a year that was not in the store at training time."""
-        n_pending = market.config.with_delay(self.config.delay_s).n_pending
-        return predict_table(self.model(iteration), market.agent_features(), n_pending)
+    def disk_bytes(self) -> int:
+        return sum(p.stat().st_size for p in self.folder.rglob("*") if p.is_file())
 
 
 def load_dida_run(config: DIDARunConfig, root: Path) -> DIDARun | None:
@@ -140,6 +164,8 @@ def train_dida_run(
     delay = config.delay_s
     n_pending = train.config.with_delay(delay).n_pending
     labels = expand_to_histories(expert.label_table(train, delay), n_pending)
+    # the expert's labels on the validation year: the held-out agreement of each iteration
+    val_labels = expand_to_histories(expert.label_table(validation, delay), n_pending)
     markets = {validation.years[0]: validation, **{m.years[0]: m for m in others}}
     feats = {y: m.agent_features() for y, m in markets.items()}
     tables: dict[int | str, list[np.ndarray]] = {"train": [], **{y: [] for y in markets}}
@@ -163,6 +189,12 @@ def train_dida_run(
             "predict_s": round(it.predict_s, 2),
             "validation_return_pct": float(res.stats["Return [%]"]),
             "validation_trades_per_day": float(res.stats["Trades per Day"]),
+            **{
+                f"validation_{k}": v
+                for k, v in imitation_agreement(
+                    tables[validation.years[0]][-1], val_labels, n_pending
+                ).items()
+            },
             "train_return_pct": float(fit_res.stats["Return (Ann.) [%]"]),
             "elapsed_s": round(time.perf_counter() - started, 1),
         }
@@ -177,7 +209,9 @@ def train_dida_run(
         say(
             f"DIDA seed {config.seed} delay {delay:g}s: iteration {it.iteration}/{config.dida.iterations}: "
             f"validation {row['validation_return_pct']:+.2f} %, {row['validation_trades_per_day']:.1f} trades/day, "
-            f"{it.rows:,} rows, fit {it.fit_s:.0f} s ({row['elapsed_s']:.0f} s)"
+            f"agreement {row['validation_agreement_expert_path']:.3f} (expert path) / "
+            f"{row['validation_agreement_own_path']:.3f} (own path), "
+            f"{it.rows:,} rows, fit {it.fit_s:.1f} s, tables {it.predict_s:.1f} s ({row['elapsed_s']:.0f} s)"
         )
 
     run_dida(
@@ -195,10 +229,10 @@ def train_dida_run(
         np.savez_compressed(tmp / "tables_train.npz", tables=np.stack(train_tables))
         for y in markets:
             np.savez_compressed(tmp / f"tables_{y}.npz", tables=np.stack(tables[y]))
-        if isinstance(last["model"], BoostedPolicy):
-            last["model"].booster.save_model(tmp / "imitator.ubj")
+        if imitator_class(config.dida.imitator).saves_all_iterations:
+            last["model"].save(tmp)  # holds every iteration
         elif keep_model and best["model"] is not None:
-            joblib.dump(best["model"], tmp / "model_selected.joblib", compress=3)
+            best["model"].save(tmp)  # the only forest a later command can need
         write_json_atomic(tmp / "scores.json", scores)
         write_manifest(
             tmp,

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 from fxdelay.common.errors import ConfigError
 
 PIP = 1e-4  # EUR-USD pip in price units
+STATES = ("lags", "returns", "lags+returns")
 
 
 def _minutes_of(hhmm: str) -> int:
@@ -41,6 +42,14 @@ class MarketConfig:
     window: int = 60
     price_model: str = "linear"
     min_session_coverage: float = 0.5
+    # The state the expert and the delayed agent see (besides the hour of day):
+    # "lags": the last ``window`` one-minute bid changes (the paper's state);
+    # "returns": the bid change over each of the last ``returns_minutes`` minutes
+    # (independent of ``window``), which axis-aligned trees split on directly
+    # (README: what it changes);
+    # "lags+returns": both.
+    state: str = "returns"
+    returns_minutes: tuple[int, ...] = (1, 2, 3, 5, 10, 20, 30, 60)
 
     def __post_init__(self) -> None:
         if isinstance(self.spread, str):
@@ -54,6 +63,15 @@ class MarketConfig:
             raise ConfigError(f"invested amount must be positive, got {self.invested_usd}")
         if self.window < 1:
             raise ConfigError(f"state window must be at least 1 minute, got {self.window}")
+        if self.state not in STATES:
+            raise ConfigError(f"unknown state {self.state!r} (choose {', '.join(STATES)})")
+        object.__setattr__(self, "returns_minutes", tuple(int(m) for m in self.returns_minutes))
+        if self.state != "lags" and (
+            not self.returns_minutes or min(self.returns_minutes) < 1
+        ):
+            raise ConfigError(
+                f"returns_minutes must be whole minutes >= 1, got {list(self.returns_minutes)}"
+            )
         if not 0 <= self.min_session_coverage <= 1:
             raise ConfigError("min_session_coverage must lie in [0, 1]")
         if self.session_start_min >= self.session_end_min:
@@ -68,6 +86,14 @@ class MarketConfig:
     @property
     def session_end_min(self) -> int:
         return _minutes_of(self.session_end)
+
+    @property
+    def lookback(self) -> int:
+        """Minutes of history the state needs before a decision."""
+        need = self.window if self.state != "returns" else 0
+        if self.state != "lags":
+            need = max(need, max(self.returns_minutes))
+        return need
 
     @property
     def steps_per_day(self) -> int:

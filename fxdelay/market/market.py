@@ -97,39 +97,51 @@ class Market:
         key = ("feat", round(offset_s, 9))
         if key in self._cache:
             return self._cache[key]
-        k = self.config.window
+        cfg = self.config
+        k = cfg.window
         series = self._series(offset_s, "known")
         diff = np.empty_like(series)
         diff[0] = 0.0
         np.subtract(series[1:], series[:-1], out=diff[1:])
-        diff = (diff / PIP).astype(np.float32)
-        windows = np.lib.stride_tricks.sliding_window_view(diff, k)
-        rows = self.decision_idx[:, :-1] - k + 1  # window ends at the decision minute
-        if rows.min() < 0:
+        diff /= PIP
+        end = self.decision_idx[:, :-1]  # the window ends at the decision minute
+        if (end - cfg.lookback + 1).min() < 0:
             raise DataError("the minute grid starts too late for the state window")
-        d, n = rows.shape
-        feats = np.empty((d, n, k + 1), dtype=np.float32)
-        feats[:, :, :k] = windows[rows.ravel()].reshape(d, n, k)
-        tod = (self.config.session_start_min + np.arange(n)) / 60.0
-        feats[:, :, k] = tod.astype(np.float32)[None, :]
+        d, n = end.shape
+        parts = []
+        if cfg.state in ("lags", "lags+returns"):
+            windows = np.lib.stride_tricks.sliding_window_view(diff.astype(np.float32), k)
+            parts.append(windows[(end - k + 1).ravel()].reshape(d, n, k))
+        if cfg.state in ("returns", "lags+returns"):
+            cs = np.concatenate([[0.0], np.cumsum(diff)])  # cs[i + 1] = sum of diff[: i + 1]
+            parts += [(cs[end + 1] - cs[end + 1 - m])[..., None] for m in cfg.returns_minutes]
+        tod = (cfg.session_start_min + np.arange(n)) / 60.0
+        parts.append(np.broadcast_to(tod[None, :, None], (d, n, 1)))
+        feats = np.concatenate(parts, axis=-1, dtype=np.float32)
         self._cache[key] = feats
         return feats
 
     def agent_features(self) -> np.ndarray:
-        """``(D, N, K + 1)`` what the delayed agent knows at the bar close ``D_j``: the last
-        K one-minute bid changes (pips, oldest first) and the hour of day."""
+        """``(D, N, F)`` what the delayed agent knows at the bar close ``D_j``: the state
+        of ``config.state`` (the last K one-minute bid changes in pips, oldest first,
+        and/or the bid change over each of ``returns_minutes``) and the hour of day."""
         return self._window_features(0.0)
 
     def undelayed_features(self, offset_s: float | None = None) -> np.ndarray:
-        """``(D, N, K + 1)`` the undelayed state at ``D_j + offset`` (the fill instant by
+        """``(D, N, F)`` the undelayed state at ``D_j + offset`` (the fill instant by
         default): the same window sampled at the fill instants, with the prices the
         intra-bar model says are known there (the bar's open with minute bars, the
         exact price with finer data). DIDA's labels are the expert's actions on it."""
         return self._window_features(self.config.delay_s if offset_s is None else offset_s)
 
     def feature_names(self) -> list[str]:
-        k = self.config.window
-        return [f"dp_{k - i}" for i in range(k)] + ["hour"]
+        cfg = self.config
+        names = []
+        if cfg.state in ("lags", "lags+returns"):
+            names += [f"dp_{cfg.window - i}" for i in range(cfg.window)]
+        if cfg.state in ("returns", "lags+returns"):
+            names += [f"ret_{m}m" for m in cfg.returns_minutes]
+        return names + ["hour"]
 
 
 def _session_days(grid: MinuteGrid, config: MarketConfig, years: list[int]) -> pd.DatetimeIndex:

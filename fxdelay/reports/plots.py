@@ -59,6 +59,7 @@ def plot_iteration_scores(
     title: str,
     path: Path,
     selected: Mapping[str, int] | None = None,
+    ylabel: str = "validation return, % of invested amount",
 ) -> None:
     """Validation score per iteration, one line per seed; the kept iteration is marked."""
     fig = Figure(figsize=(8, 4), dpi=110)
@@ -70,7 +71,7 @@ def plot_iteration_scores(
             ax.plot(
                 [k], df.loc[df["iteration"] == k, column], marker="*", ms=14, color=line.get_color()
             )
-    finish(fig, ax, "iteration", "validation return, % of invested amount", title, path)
+    finish(fig, ax, "iteration", ylabel, title, path)
 
 
 def plot_latency(sweep: pd.DataFrame, title: str, path: Path) -> None:

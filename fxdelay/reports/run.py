@@ -63,17 +63,14 @@ def _heatmaps(pipe: Pipeline, yr: YearResults, folder: Path) -> list[tuple[str, 
                 acts, market.days, start, f"FQI expert, {label} (seed {seed}, no delay)", path
             )
             out.append((f"Expert, {label}, seed {seed}", path))
-            try:
-                tables = run.tables("train" if label == "train" else yr.year)
-            except ModelError:  # a year that came to the store after training
-                tables = None
+            year_key = "train" if label == "train" else yr.year
             for k in heatmap_iterations(run.config.dida.iterations, run.selected):
-                if tables is None:
-                    if k != run.selected:
-                        continue
-                    table = pipe.dida_table(run, yr.year)
-                else:
-                    table = tables[k - 1]
+                try:
+                    table = pipe.dida_table(run, year_key, k)
+                except ModelError:  # a year added after training: only the kept model
+                    if k == run.selected:
+                        raise
+                    continue
                 acts, _ = rollout(table, n_pending)
                 tag = f"iteration {k}" + (" (selected)" if k == run.selected else "")
                 path = folder / f"dida_{label}_it{k:02d}_seed{seed}.png"
@@ -89,10 +86,7 @@ def _heatmaps(pipe: Pipeline, yr: YearResults, folder: Path) -> list[tuple[str, 
 
 
 def _imitator_text(cfg) -> str:
-    if cfg.dida.imitator == "extra-trees":
-        t = cfg.dida.trees
-        return f"Extra Trees ({t.n_estimators} trees, min_samples_split={t.min_samples_split})"
-    return f"boosted trees (XGBoost, {cfg.dida.boosted.rounds} rounds added per iteration)"
+    return cfg.dida.describe()
 
 
 def _img(path: Path) -> str:
@@ -107,6 +101,7 @@ def _html(
     heatmaps: list[tuple[str, Path]],
     sweep: pd.DataFrame | None,
     manifest: dict,
+    imitators: pd.DataFrame | None = None,
 ) -> str:
     cfg = yr.config
     comp = yr.comparison
@@ -149,6 +144,21 @@ def _html(
         _img(figures["dida_validation"]),
         "</div>",
     ]
+    if imitators is not None:
+        parts += [
+            "<h2>Imitators side by side</h2>",
+            f"<p>The same experts and market, imitated by each registered imitator with its "
+            f"default parameters (this report's DIDA is <code>{html.escape(cfg.dida.imitator)}</code>). "
+            f"Agreement is the share of {cfg.validation_year} minutes where the imitator's action "
+            "equals the expert's label, along the expert's own trajectory and along the "
+            "imitator's; seconds are per DIDA iteration (fit, then the action tables of every "
+            "year); disk is the run's folder.</p>",
+            imitators.to_html(index=False, float_format=lambda x: f"{x:.3f}"),
+            "<div class='grid'>",
+            _img(figures["imitators_validation"]),
+            _img(figures["imitators_agreement"]) if "imitators_agreement" in figures else "",
+            "</div>",
+        ]
     if sweep is not None:
         its = sorted({int(k) for k in sweep.get("dida_iterations", pd.Series(dtype=int)).dropna()})
         parts += [
@@ -247,6 +257,39 @@ def write_year_report(pipe: Pipeline, yr: YearResults, out: Path, command: str =
                 f"{yr.config.market.symbol} {yr.year}: return vs execution delay",
                 figures["latency"],
             )
+        imitators = None
+        if getattr(yr, "imitators", None):
+            imitators = pipe.imitator_table(yr.year, yr.imitators)
+            imitators.to_csv(tmp / "imitators.csv", index=False)
+            scores = {
+                f"{name} seed {s}": pd.DataFrame(r.scores)
+                for name, by_seed in yr.imitators.items()
+                for s, r in sorted(by_seed.items())
+            }
+            marks = {
+                f"{name} seed {s}": r.selected
+                for name, by_seed in yr.imitators.items()
+                for s, r in by_seed.items()
+            }
+            figures["imitators_validation"] = tmp / "imitators_validation.png"
+            plot_iteration_scores(
+                scores,
+                "validation_return_pct",
+                f"DIDA by imitator: validation return per iteration ({yr.config.validation_year})",
+                figures["imitators_validation"],
+                marks,
+            )
+            col = "validation_agreement_own_path"
+            if all(col in df for df in scores.values()):
+                figures["imitators_agreement"] = tmp / "imitators_agreement.png"
+                plot_iteration_scores(
+                    {k: df.assign(**{col: df[col] * 100}) for k, df in scores.items()},
+                    col,
+                    f"Agreement with the expert along the imitator's own path ({yr.config.validation_year})",
+                    figures["imitators_agreement"],
+                    marks,
+                    ylabel="agreement with the expert's labels, %",
+                )
         heatmaps = _heatmaps(pipe, yr, tmp / "heatmaps")
         manifest_path = write_manifest(
             tmp,
@@ -263,7 +306,9 @@ def write_year_report(pipe: Pipeline, yr: YearResults, out: Path, command: str =
         )
         manifest = read_json(manifest_path)
         show = stats[["name", *[c for c in STAT_COLUMNS if c in stats.columns]]]
-        (tmp / "report.html").write_text(_html(yr, show, figures, heatmaps, sweep, manifest))
+        (tmp / "report.html").write_text(
+            _html(yr, show, figures, heatmaps, sweep, manifest, imitators)
+        )
     return out
 
 
