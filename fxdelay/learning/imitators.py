@@ -234,7 +234,7 @@ class ExtraTreesParams:
     """
 
     n_estimators: int = 30
-    min_samples_split: int = 2
+    min_samples_split: int = 20
     min_samples_leaf: int = 1
     max_features: str | float | int = 1.0
     max_depth: int | None = None
