@@ -145,6 +145,20 @@ class DIDAIteration:
     model: Imitator  # this iteration's imitator (a snapshot, unchanged by later fits)
 
 
+@dataclass
+class DIDAState:
+    """Everything iteration ``iteration + 1`` depends on, so a run can stop after any
+    iteration and continue with identical results: the buffer's visit counts, the
+    random generator's state, the last imitator's table on the training minutes, and
+    the imitator to continue from (None for one refitted from scratch, Extra Trees)."""
+
+    iteration: int
+    weights: np.ndarray
+    rng_state: dict
+    imitator: np.ndarray
+    model: Imitator | None = None
+
+
 def run_dida(
     features: np.ndarray,
     labels: np.ndarray,
@@ -154,6 +168,8 @@ def run_dida(
     on_iteration: Callable[[DIDAIteration, dict[str, np.ndarray]], None] | None = None,
     keep_tables: list[np.ndarray] | None = None,
     extra: dict[str, np.ndarray] | None = None,
+    resume: DIDAState | None = None,
+    on_state: Callable[[DIDAState], None] | None = None,
 ) -> list[DIDAIteration]:
     """Run DIDA on the training arrays.
 
@@ -164,6 +180,11 @@ def run_dida(
     iteration and its imitator's table on each of them. The model is dropped
     afterwards unless the callback keeps it. ``keep_tables`` collects each imitator's
     table on the training minutes.
+
+    ``on_state(state)`` is called after ``on_iteration`` with what the next iteration
+    needs (a checkpoint); ``resume`` continues after such a state. A resumed boosted
+    run replays the margins of the finished iterations round range by round range,
+    exactly as they were summed the first time, so its tables are bit-identical.
     """
     d, n, f = features.shape
     if labels.shape != (d, n, n_histories(n_pending)):
@@ -178,7 +199,20 @@ def run_dida(
     train_block = FeatureBlock(features, n_pending)
     blocks = {k: FeatureBlock(v, n_pending) for k, v in (extra or {}).items()}
     out: list[DIDAIteration] = []
+    done = 0
+    if resume is not None:
+        if resume.weights.shape != labels.shape:
+            raise ConfigError("the DIDA state to resume from describes other minutes")
+        done = resume.iteration
+        weights = resume.weights.astype(np.int32, copy=True)
+        rng.bit_generator.state = resume.rng_state
+        imitator = resume.imitator
+        if resume.model is not None:
+            learner = resume.model
+            learner.replay(done, [train_block, *blocks.values()])
     for i, beta in enumerate(config.betas(), start=1):
+        if i <= done:
+            continue
         _, visited = sample_rollout(labels, imitator, float(beta), n_pending, rng)
         dd, jj = np.indices((d, n))
         np.add.at(weights, (dd.ravel(), jj.ravel(), visited.ravel().astype(np.int64)), 1)
@@ -201,6 +235,9 @@ def run_dida(
         it = DIDAIteration(i, float(beta), len(idx), int(w.sum()), fit_s, pred_s, snap)
         if on_iteration is not None:
             on_iteration(it, tables)
+        if on_state is not None:
+            model = snap if learner.continues else None
+            on_state(DIDAState(i, weights, rng.bit_generator.state, imitator, model))
         it.model = None  # type: ignore[assignment]  # the caller keeps what it needs
         out.append(it)
     return out
@@ -210,6 +247,7 @@ __all__ = [
     "BoostedParams",
     "DIDAConfig",
     "DIDAIteration",
+    "DIDAState",
     "ExtraTreesParams",
     "expand_to_histories",
     "history_features",

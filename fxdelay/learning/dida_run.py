@@ -11,6 +11,7 @@ its rounds, a few MB in all); Extra Trees keep only the selected forest.
 from __future__ import annotations
 
 import json
+import shutil
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -20,6 +21,14 @@ import numpy as np
 
 from fxdelay.backtest.engine import run_backtest
 from fxdelay.common.errors import ModelError
+from fxdelay.common.integrity import (
+    DamagedFileError,
+    check_file,
+    check_listed,
+    file_record,
+    read_verified,
+)
+from fxdelay.common.lock import resume_path
 from fxdelay.common.manifest import (
     config_hash,
     read_json,
@@ -30,6 +39,7 @@ from fxdelay.common.manifest import (
 )
 from fxdelay.learning.dida import (
     DIDAConfig,
+    DIDAState,
     expand_to_histories,
     imitation_agreement,
     predict_table,
@@ -63,25 +73,45 @@ class DIDARunConfig:
 
 @dataclass
 class DIDARun:
-    """A finished DIDA run: per-iteration validation scores and action tables."""
+    """A finished DIDA run: per-iteration validation scores and action tables.
+
+    Its files were checked against the manifest's sizes and hashes when it was loaded
+    (``manifest``); a file that cannot be read later still raises
+    :class:`DamagedFileError` naming it, never a numpy or XGBoost traceback.
+    """
 
     folder: Path
     config: DIDARunConfig
     scores: list[dict]
     selected: int  # 1-based iteration chosen on the validation year
     years: list[int] = field(default_factory=list)
+    manifest: dict = field(default_factory=dict, repr=False)
+
+    def _file(self, name: str) -> Path:
+        if self.manifest:
+            return check_listed(self.folder, self.manifest, name)
+        return self.folder / name
+
+    def _listed(self, name: str) -> bool:
+        if self.manifest:
+            return name in self.manifest.get("files", {})
+        return (self.folder / name).exists()
 
     def tables(self, year: int | str) -> np.ndarray:
         """``(iterations, D, N, 3**n)`` the imitator's table of every iteration on ``year``
         (``"train"`` for the training years)."""
-        path = self.folder / f"tables_{year}.npz"
-        if not path.exists():
+        name = f"tables_{year}.npz"
+        if not self._listed(name):
             raise ModelError(f"DIDA run {self.folder} has no action tables for {year}")
-        with np.load(path) as z:
-            return z["tables"]
+        path = self._file(name)
+        try:
+            with np.load(path) as z:
+                return z["tables"]
+        except (OSError, ValueError, KeyError, EOFError) as exc:
+            raise DamagedFileError(path, f"numpy cannot read it: {exc}") from None
 
     def has_year(self, year: int | str) -> bool:
-        return (self.folder / f"tables_{year}.npz").exists()
+        return self._listed(f"tables_{year}.npz")
 
     def action_table(
         self,
@@ -121,9 +151,15 @@ class DIDARun:
         return self.action_table(year, iteration)
 
     def model(self, iteration: int | None = None):
-        """The imitator of an iteration (default: the selected one), loaded from disk."""
+        """The imitator of an iteration (default: the selected one), loaded from disk
+        through the registry, its files checked against the manifest first."""
         k = iteration or self.selected
         d = self.config.dida
+        cls = imitator_class(d.imitator)
+        if not all(self._listed(n) for n in cls.files()):
+            raise ModelError(f"DIDA run {self.folder} kept no model for iteration {k}")
+        for n in cls.files():
+            self._file(n)
         n_pending = self.config.expert.market.with_delay(self.config.delay_s).n_pending
         return load_imitator(d.imitator, self.folder, d.params, self.config.seed, n_pending, k)
 
@@ -131,21 +167,94 @@ class DIDARun:
         return sum(p.stat().st_size for p in self.folder.rglob("*") if p.is_file())
 
 
-def load_dida_run(config: DIDARunConfig, root: Path) -> DIDARun | None:
-    folder = config.folder(root)
-    man_path = folder / "manifest.json"
-    if not man_path.exists():
-        return None
-    man = read_json(man_path)
-    if json.dumps(man["key"], sort_keys=True) != json.dumps(config.key(), sort_keys=True):
+def read_dida_run(config: DIDARunConfig, folder: Path, manifest: dict | None = None) -> DIDARun:
+    """The DIDA run in ``folder``, its files checked against its manifest (pass
+    ``manifest`` when the folder was just verified). Damage raises
+    :class:`DamagedFileError`; a run of another configuration, :class:`ModelError`."""
+    folder = Path(folder)
+    man = manifest if manifest is not None else read_verified(folder, kind="dida")
+    if json.dumps(man.get("key"), sort_keys=True) != json.dumps(config.key(), sort_keys=True):
         raise ModelError(f"the DIDA run in {folder} was trained with a different configuration")
-    return DIDARun(
-        folder,
-        config,
-        read_json(folder / "scores.json"),
-        int(man["selected_iteration"]),
-        man["years"],
+    try:
+        selected, years = int(man["selected_iteration"]), list(man["years"])
+    except (KeyError, TypeError, ValueError):
+        raise DamagedFileError(
+            folder / "manifest.json", "its run description is malformed"
+        ) from None
+    scores = read_json(check_listed(folder, man, "scores.json"))
+    return DIDARun(folder, config, scores, selected, years, man)
+
+
+def load_dida_run(config: DIDARunConfig, root: Path) -> DIDARun | None:
+    """The finished run of ``config`` under ``root``, or None when none was built."""
+    folder = config.folder(root)
+    if not folder.exists():
+        return None
+    return read_dida_run(config, folder)
+
+
+_PROGRESS = "progress.json"
+
+
+@dataclass
+class _Resumed:
+    state: DIDAState
+    tables: dict[int | str, list[np.ndarray]]
+    scores: list[dict]
+    best: dict
+    files: dict[str, dict]
+
+
+def _read_checkpoint(ckpt: Path, config: DIDARunConfig, years: list, say) -> _Resumed | None:
+    """The finished iterations a killed run left in ``ckpt``: each iteration's tables,
+    and the state after the last one, every file checked against its recorded hash."""
+    if not (ckpt / _PROGRESS).exists():
+        return None
+    try:
+        prog = read_json(ckpt / _PROGRESS)
+        if prog.get("key") != json.loads(json.dumps(config.key())):
+            return None
+        files = prog["files"]
+        for name, record in files.items():
+            check_file(ckpt / name, record)
+        done = int(prog["iteration"])
+        tables: dict[int | str, list[np.ndarray]] = {y: [] for y in ["train", *years]}
+        for k in range(1, done + 1):
+            with np.load(ckpt / f"it{k:03d}.npz") as z:
+                for y in tables:
+                    tables[y].append(z[f"t_{y}"])
+        with np.load(ckpt / f"state{done:03d}.npz") as z:
+            weights, imitator = z["weights"], z["imitator"]
+        d = config.dida
+        n_pending = config.expert.market.with_delay(config.delay_s).n_pending
+        model = None
+        if prog.get("model_prefix"):
+            model = load_imitator(
+                d.imitator, ckpt, d.params, config.seed, n_pending, done, prog["model_prefix"]
+            )
+        best = dict(prog["best"])
+        best["model"] = None
+        if best.get("prefix"):
+            best["model"] = load_imitator(
+                d.imitator,
+                ckpt,
+                d.params,
+                config.seed,
+                n_pending,
+                best["iteration"],
+                best["prefix"],
+            )
+    except DamagedFileError as err:
+        say(f"{err.path} is damaged ({err.reason}): not resuming from it, DIDA starts over")
+        return None
+    except Exception as exc:  # numpy/XGBoost/joblib raise many types on a bad file
+        say(f"the DIDA checkpoint in {ckpt} is unreadable ({type(exc).__name__}): DIDA starts over")
+        return None
+    state = DIDAState(done, weights, prog["rng_state"], imitator, model)
+    say(
+        f"DIDA seed {config.seed} delay {config.delay_s:g}s: resuming after iteration {done} from {ckpt}"
     )
+    return _Resumed(state, tables, list(prog["scores"]), best, files)
 
 
 def train_dida_run(
@@ -159,21 +268,41 @@ def train_dida_run(
     progress: Callable[[str], None] | None = None,
 ) -> DIDARun:
     """Train DIDA for one expert; score each iteration under the delay on ``validation``;
-    store the tables of every iteration on train, validation and ``others``."""
+    store the tables of every iteration on train, validation and ``others``.
+
+    Each finished iteration is checkpointed in a hidden folder beside the stage (its
+    tables, the buffer's visit counts, the generator's state, the booster; then a
+    progress file naming them with their hashes, written last). A run killed at any
+    instant resumes after the last finished iteration and ends identical to an
+    uninterrupted one. Callers hold the stage's lock.
+    """
     say = progress or (lambda _m: None)
     delay = config.delay_s
     n_pending = train.config.with_delay(delay).n_pending
     labels = expand_to_histories(expert.label_table(train, delay), n_pending)
     # the expert's labels on the validation year: the held-out agreement of each iteration
     val_labels = expand_to_histories(expert.label_table(validation, delay), n_pending)
+    cls = imitator_class(config.dida.imitator)
     markets = {validation.years[0]: validation, **{m.years[0]: m for m in others}}
     feats = {y: m.agent_features() for y, m in markets.items()}
-    tables: dict[int | str, list[np.ndarray]] = {"train": [], **{y: [] for y in markets}}
-    scores: list[dict] = []
-    train_tables: list[np.ndarray] = []
-    best = {"score": -np.inf, "iteration": 0, "model": None}
+    final = config.folder(root)
+    ckpt = resume_path(final)
+    resumed = _read_checkpoint(ckpt, config, list(markets), say)
+    if resumed is None:
+        shutil.rmtree(ckpt, ignore_errors=True)
+    ckpt.mkdir(parents=True, exist_ok=True)
+    tables: dict[int | str, list[np.ndarray]] = (
+        resumed.tables if resumed else {"train": [], **{y: [] for y in markets}}
+    )
+    train_tables = tables["train"]
+    scores: list[dict] = resumed.scores if resumed else []
+    files: dict[str, dict] = resumed.files if resumed else {}
+    best = resumed.best if resumed else {"score": -np.inf, "iteration": 0, "model": None}
     last: dict = {"model": None}
+    if resumed and resumed.state.model is not None:
+        last["model"] = resumed.state.model
     started = time.perf_counter()
+    offset = float(scores[-1]["elapsed_s"]) if scores else 0.0
 
     def on_iteration(it, predicted: dict[str, np.ndarray]) -> None:
         for y in markets:
@@ -196,7 +325,7 @@ def train_dida_run(
                 ).items()
             },
             "train_return_pct": float(fit_res.stats["Return (Ann.) [%]"]),
-            "elapsed_s": round(time.perf_counter() - started, 1),
+            "elapsed_s": round(offset + time.perf_counter() - started, 1),
         }
         scores.append(row)
         last["model"] = it.model
@@ -205,13 +334,51 @@ def train_dida_run(
                 score=row["validation_return_pct"],
                 iteration=it.iteration,
                 model=it.model if keep_model else None,
+                prefix=None,
+                names=[],
             )
+            if keep_model and not cls.saves_all_iterations:
+                best["prefix"] = f"best{it.iteration:03d}_"
+                best["names"] = it.model.save(ckpt, best["prefix"])
+
+    def on_state(state: DIDAState) -> None:
+        i = state.iteration
+        new = [f"it{i:03d}.npz", f"state{i:03d}.npz"]
+        np.savez_compressed(ckpt / new[0], **{f"t_{y}": tables[y][-1] for y in ["train", *markets]})
+        np.savez_compressed(ckpt / new[1], weights=state.weights, imitator=state.imitator)
+        prefix = None
+        if state.model is not None:
+            prefix = f"model{i:03d}_"
+            new += state.model.save(ckpt, prefix)
+        if best.get("prefix") == f"best{i:03d}_":
+            new += best["names"]
+        stale = [n for n in files if n.startswith(("state", "model", "best")) and n not in new]
+        stale = [n for n in stale if n not in best.get("names", [])]
+        for name in new:
+            files[name] = file_record(ckpt / name)
+        for name in stale:
+            files.pop(name)
+        write_json_atomic(
+            ckpt / _PROGRESS,
+            {
+                "key": config.key(),
+                "iteration": i,
+                "rng_state": state.rng_state,
+                "model_prefix": prefix,
+                "scores": scores,
+                "best": {k: v for k, v in best.items() if k != "model"},
+                "files": files,
+            },
+        )
+        for name in stale:  # only once the progress file no longer names them
+            (ckpt / name).unlink(missing_ok=True)
+        row = scores[-1]
         say(
-            f"DIDA seed {config.seed} delay {delay:g}s: iteration {it.iteration}/{config.dida.iterations}: "
+            f"DIDA seed {config.seed} delay {delay:g}s: iteration {i}/{config.dida.iterations}: "
             f"validation {row['validation_return_pct']:+.2f} %, {row['validation_trades_per_day']:.1f} trades/day, "
             f"agreement {row['validation_agreement_expert_path']:.3f} (expert path) / "
-            f"{row['validation_agreement_own_path']:.3f} (own path), "
-            f"{it.rows:,} rows, fit {it.fit_s:.1f} s, tables {it.predict_s:.1f} s ({row['elapsed_s']:.0f} s)"
+            f"{row['validation_agreement_own_path']:.3f} (own path), {row['buffer_rows']:,} rows, "
+            f"fit {row['fit_s']:.1f} s, tables {row['predict_s']:.1f} s ({row['elapsed_s']:.0f} s)"
         )
 
     run_dida(
@@ -223,13 +390,14 @@ def train_dida_run(
         on_iteration=on_iteration,
         keep_tables=train_tables,
         extra={str(y): f for y, f in feats.items()},
+        resume=resumed.state if resumed else None,
+        on_state=on_state,
     )
-    final = config.folder(root)
     with staged_dir(final) as tmp:
         np.savez_compressed(tmp / "tables_train.npz", tables=np.stack(train_tables))
         for y in markets:
             np.savez_compressed(tmp / f"tables_{y}.npz", tables=np.stack(tables[y]))
-        if imitator_class(config.dida.imitator).saves_all_iterations:
+        if cls.saves_all_iterations:
             last["model"].save(tmp)  # holds every iteration
         elif keep_model and best["model"] is not None:
             best["model"].save(tmp)  # the only forest a later command can need
@@ -243,6 +411,7 @@ def train_dida_run(
             years=sorted(markets),
             train_years=train.years,
             expert_iteration=expert.iteration,
-            train_seconds=round(time.perf_counter() - started, 1),
+            train_seconds=scores[-1]["elapsed_s"] if scores else 0.0,
         )
-    return DIDARun(final, config, scores, int(best["iteration"]), sorted(markets))
+    shutil.rmtree(ckpt, ignore_errors=True)
+    return read_dida_run(config, final)

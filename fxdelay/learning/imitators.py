@@ -31,6 +31,7 @@ from sklearn.ensemble import ExtraTreesClassifier
 
 from fxdelay.backtest.engine import n_histories
 from fxdelay.common.errors import ConfigError, ModelError
+from fxdelay.common.integrity import DamagedFileError
 from fxdelay.learning.fqi import hist_tree_params
 
 
@@ -80,6 +81,9 @@ class Imitator(Protocol):
     # True: the last iteration's saved model holds every iteration (a booster's
     # prefixes); False: a run saves the selected iteration's model only
     saves_all_iterations: ClassVar[bool]
+    # True: each fit continues the previous model (a checkpoint must hold it);
+    # False: each fit starts from scratch on the buffer
+    continues: ClassVar[bool]
     params: object
     seed: int
     n_pending: int
@@ -93,8 +97,9 @@ class Imitator(Protocol):
     def snapshot(self) -> Imitator:
         """The current iteration's model, unchanged by later fits."""
 
-    def save(self, folder: Path) -> None:
-        """Write what :meth:`load` needs into ``folder``."""
+    def save(self, folder: Path, prefix: str = "") -> list[str]:
+        """Write what :meth:`load` needs into ``folder`` (file names start with
+        ``prefix``); returns the names written."""
 
 
 # -- the boosted imitator ----------------------------------------------------------------
@@ -130,6 +135,20 @@ class BoostedParams:
         }
 
 
+def _model_only(booster: xgb.Booster | None) -> xgb.Booster | None:
+    """A copy of ``booster`` holding its trees only, not its training state.
+
+    XGBoost continuing from the in-memory booster keeps drawing its subsamples from
+    the process-wide generator where the last fit left it; continuing from the
+    model alone reseeds from the parameters. Only the latter gives the same rounds
+    whether the previous ones were fitted in this process or loaded from a
+    checkpoint after a kill.
+    """
+    if booster is None:
+        return None
+    return xgb.Booster(model_file=bytearray(booster.save_raw("ubj")))
+
+
 class BoostedImitator:
     """Gradient-boosted trees *continued* across DIDA iterations.
 
@@ -142,6 +161,7 @@ class BoostedImitator:
     name: ClassVar[str] = "xgboost"
     Params: ClassVar[type] = BoostedParams
     saves_all_iterations: ClassVar[bool] = True
+    continues: ClassVar[bool] = True
 
     def __init__(
         self, params: BoostedParams, seed: int, n_pending: int, booster: xgb.Booster | None = None
@@ -169,7 +189,7 @@ class BoostedImitator:
             self.params.booster_params(self.seed),
             dm,
             num_boost_round=self.params.rounds,
-            xgb_model=self.booster,
+            xgb_model=_model_only(self.booster),
         )
         self.rounds = iteration * self.params.rounds
 
@@ -183,6 +203,14 @@ class BoostedImitator:
         out = BoostedImitator(self.params, self.seed, self.n_pending, self.booster)
         out.rounds, out.lineage = iteration * self.params.rounds, self.lineage
         return out
+
+    def replay(self, iterations: int, blocks: list[FeatureBlock]) -> None:
+        """Sum each block's margins round range by round range, as iterations
+        ``1..iterations`` did, so a resumed run's tables are bit-identical."""
+        for k in range(1, iterations + 1):
+            step = self.at_iteration(k)
+            for b in blocks:
+                step.table(b)
 
     def snapshot(self) -> BoostedImitator:
         return self.at_iteration(self.rounds // self.params.rounds)
@@ -203,16 +231,25 @@ class BoostedImitator:
             block.cache[key] = (self.rounds, margin)
         return (np.argmax(margin, axis=1) - 1).astype(np.int8).reshape(block.shape)
 
-    def save(self, folder: Path) -> None:
-        self.booster.save_model(Path(folder) / "imitator.ubj")
+    @staticmethod
+    def files(prefix: str = "") -> list[str]:
+        return [f"{prefix}imitator.ubj"]
+
+    def save(self, folder: Path, prefix: str = "") -> list[str]:
+        names = self.files(prefix)
+        self.booster.save_model(Path(folder) / names[0])
+        return names
 
     @classmethod
-    def load(cls, folder, params, seed, n_pending, iteration) -> BoostedImitator:
-        path = Path(folder) / "imitator.ubj"
+    def load(cls, folder, params, seed, n_pending, iteration, prefix: str = "") -> BoostedImitator:
+        path = Path(folder) / cls.files(prefix)[0]
         if not path.exists():
             raise ModelError(f"DIDA run {folder} has no booster ({path.name})")
         booster = xgb.Booster()
-        booster.load_model(path)
+        try:
+            booster.load_model(path)
+        except xgb.core.XGBoostError:
+            raise DamagedFileError(path, "XGBoost cannot read it") from None
         booster.set_param({"nthread": params.threads})
         return cls(params, seed, n_pending, booster).at_iteration(iteration)
 
@@ -299,6 +336,7 @@ class ExtraTreesImitator:
     name: ClassVar[str] = "extra-trees"
     Params: ClassVar[type] = ExtraTreesParams
     saves_all_iterations: ClassVar[bool] = False
+    continues: ClassVar[bool] = False
 
     def __init__(self, params: ExtraTreesParams, seed: int, n_pending: int) -> None:
         self.params = params
@@ -354,23 +392,37 @@ class ExtraTreesImitator:
                 out[:, k] = block.hist[k, 0]
         return out.reshape(block.shape)
 
-    def save(self, folder: Path) -> None:
+    @staticmethod
+    def files(prefix: str = "") -> list[str]:
+        return [f"{prefix}forest.json", f"{prefix}forest.joblib"]
+
+    def save(self, folder: Path, prefix: str = "") -> list[str]:
         folder = Path(folder)
-        joblib.dump(self.forests, folder / "forest_selected.joblib", compress=3)
-        (folder / "forest_selected.json").write_text(json.dumps({"iteration": self.iteration}))
+        meta, forest = self.files(prefix)
+        joblib.dump(self.forests, folder / forest, compress=3)
+        (folder / meta).write_text(json.dumps({"iteration": self.iteration}))
+        return [meta, forest]
 
     @classmethod
-    def load(cls, folder, params, seed, n_pending, iteration) -> ExtraTreesImitator:
+    def load(
+        cls, folder, params, seed, n_pending, iteration, prefix: str = ""
+    ) -> ExtraTreesImitator:
         folder = Path(folder)
-        meta = folder / "forest_selected.json"
-        kept = json.loads(meta.read_text())["iteration"] if meta.exists() else None
+        meta, forest = (folder / n for n in cls.files(prefix))
+        try:
+            kept = json.loads(meta.read_text())["iteration"] if meta.exists() else None
+        except (ValueError, KeyError, TypeError):
+            raise DamagedFileError(meta, "it is not the JSON fxdelay wrote") from None
         if kept != iteration:
             raise ModelError(
                 f"DIDA run {folder} kept the forest of iteration {kept}, not {iteration} "
                 "(Extra Trees keep only the selected iteration's forest; its tables hold the rest)"
             )
         out = cls(params, seed, n_pending)
-        out.forests = joblib.load(folder / "forest_selected.joblib")
+        try:
+            out.forests = joblib.load(forest)
+        except Exception as exc:  # joblib/pickle raise many types on a damaged file
+            raise DamagedFileError(forest, f"joblib cannot read it: {type(exc).__name__}") from None
         for f in out.forests.values():
             f.set_params(n_jobs=params.threads)
         out.iteration = iteration
@@ -408,8 +460,10 @@ def make_imitator(name: str, params, seed: int, n_pending: int) -> Imitator:
     return cls(params, seed, n_pending)
 
 
-def load_imitator(name: str, folder: Path, params, seed: int, n_pending: int, iteration: int):
-    return imitator_class(name).load(folder, params, seed, n_pending, iteration)
+def load_imitator(
+    name: str, folder: Path, params, seed: int, n_pending: int, iteration: int, prefix: str = ""
+):
+    return imitator_class(name).load(folder, params, seed, n_pending, iteration, prefix)
 
 
 def describe_imitator(name: str, params) -> str:

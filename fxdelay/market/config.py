@@ -66,9 +66,7 @@ class MarketConfig:
         if self.state not in STATES:
             raise ConfigError(f"unknown state {self.state!r} (choose {', '.join(STATES)})")
         object.__setattr__(self, "returns_minutes", tuple(int(m) for m in self.returns_minutes))
-        if self.state != "lags" and (
-            not self.returns_minutes or min(self.returns_minutes) < 1
-        ):
+        if self.state != "lags" and (not self.returns_minutes or min(self.returns_minutes) < 1):
             raise ConfigError(
                 f"returns_minutes must be whole minutes >= 1, got {list(self.returns_minutes)}"
             )
