@@ -7,22 +7,38 @@ cd "$(dirname "$0")/../../.."
 export PYTHONPATH=$PWD OMP_WAIT_POLICY=passive
 PY=${PY:-/work/main/.venv/bin/python}
 mkdir -p reports/scale/logs
-what=${1:?usage: run_scale.sh pendulum-dida|halfcheetah-dida|walker2d-dida|pendulum-baselines|mujoco-asac}
+what=${1:?usage: run_scale.sh pendulum-dida|pendulum-baselines|halfcheetah-dida|walker2d-dida|swimmer-dida|reacher-expert|reacher-dida|halfcheetah-dida-1m|mujoco-asac}
 case "$what" in
 pendulum-dida)  # 5 seeds x 25 iterations x 10,000 steps = 250k steps
     args=(--envs Pendulum-v1 --methods dida --seeds 0 1 2 3 4 --iterations 25) ;;
 pendulum-baselines)  # same folder: the DIDA trials are reused, the baselines added
     args=(--envs Pendulum-v1 --methods dida a-sac m-sac --seeds 0 1 2 3 4 --iterations 25
           --baseline-steps "${STEPS:-50000}" --baseline-eval-every 5000) ;;
-halfcheetah-dida|walker2d-dida)  # 3 seeds x 50 iterations x 10,000 steps = 500k steps
-    env=$([ "$what" = halfcheetah-dida ] && echo HalfCheetah-v5 || echo Walker2d-v5)
+halfcheetah-dida|walker2d-dida|swimmer-dida|reacher-dida)  # 3 seeds x 50 it. x 10k = 500k steps
+    case "$what" in
+    halfcheetah-dida) env=HalfCheetah-v5 ;; walker2d-dida) env=Walker2d-v5 ;;
+    swimmer-dida) env=Swimmer-v5 ;; reacher-dida) env=Reacher-v5 ;;
+    esac
     args=(--envs "$env" --methods dida --seeds 0 1 2 --iterations 50 --eval-every 5) ;;
+halfcheetah-dida-1m)  # seed 0 of halfcheetah-dida extended from 500k to 1M steps
+    src=reports/scale/halfcheetah-dida/trials/HalfCheetah-v5-d5
+    dst=reports/scale/halfcheetah-dida-1m/trials/HalfCheetah-v5-d5
+    if [ ! -e "$dst/dida/seed0/checkpoint.pt" ]; then
+        mkdir -p "$dst/dida/seed0" && cp -r "$src/expert" "$dst/"
+        cp "$src/dida/seed0/checkpoint.pt" "$dst/dida/seed0/"
+    fi
+    args=(--envs HalfCheetah-v5 --methods dida --seeds 0 --iterations 100 --eval-every 5) ;;
+reacher-expert)  # the zoo has no Reacher agent: SAC, undelayed, 25k steps
+    exec nice -n 19 "$PY" -m fxdelay control expert train --env Reacher-v5 --steps 25000 \
+        --seed 0 >>"reports/scale/logs/$what.log" 2>&1 ;;
 mujoco-asac)
     args=(--envs "${ENV:-HalfCheetah-v5}" --methods a-sac --seeds 0 --baseline-steps "${STEPS:-30000}"
           --baseline-eval-every 5000 --baseline-checkpoint-every 5000) ;;
 *) echo "unknown run $what" >&2; exit 2 ;;
 esac
 out=reports/scale/${what%-baselines}
+[ "$what" = halfcheetah-dida-1m ] && out=reports/scale/halfcheetah-dida-1m
+[ "$what" = mujoco-asac ] && out=reports/scale/asac-${ENV:-HalfCheetah-v5}
 [ "$what" = pendulum-baselines ] && out=reports/scale/pendulum-dida
 exec nice -n 19 "$PY" -m fxdelay control sweep --runner sequential --out "$out" \
     --eval-episodes 10 "${args[@]}" >>"reports/scale/logs/$what.log" 2>&1

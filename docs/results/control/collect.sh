@@ -1,0 +1,20 @@
+#!/usr/bin/env bash
+# Copy the small result files of the at-scale runs (reports/scale/<run>/) here: each task's
+# results.json / curves.csv / PNG / manifest.json, the sweep's summary.csv and manifest, and
+# every finished trial's result.json + manifest.json (no checkpoints, no policies).
+set -euo pipefail
+cd "$(dirname "$0")"
+src=../../../reports/scale
+for run in "$src"/*/; do
+    name=$(basename "$run")
+    [ "$name" = logs ] && continue
+    [ -f "$run/manifest.json" ] || continue  # the sweep's aggregate is written last
+    (cd "$run" && find . -path ./trials -prune -o -type f \
+        \( -name '*.json' -o -name '*.csv' -o -name '*.png' \) -print) | while read -r f; do
+        mkdir -p "$name/$(dirname "$f")" && cp "$run/$f" "$name/$f"
+    done
+    (cd "$run" && find trials -type f \( -name result.json -o -name manifest.json \) \
+        -not -path '*/ckpt/*') | while read -r f; do
+        mkdir -p "$name/$(dirname "$f")" && cp "$run/$f" "$name/$f"
+    done
+done
