@@ -11,9 +11,10 @@ what=${1:?usage: run_scale.sh pendulum-dida|pendulum-baselines|halfcheetah-dida|
 case "$what" in
 pendulum-dida)  # 5 seeds x 25 iterations x 10,000 steps = 250k steps
     args=(--envs Pendulum-v1 --methods dida --seeds 0 1 2 3 4 --iterations 25) ;;
-pendulum-baselines)  # same folder: the DIDA trials are reused, the baselines added
-    args=(--envs Pendulum-v1 --methods dida a-sac m-sac --seeds 0 1 2 3 4 --iterations 25
-          --baseline-steps "${STEPS:-50000}" --baseline-eval-every 5000) ;;
+pendulum-baselines)  # same folder: the DIDA trials are reused, the baselines added.
+    # SAC runs at ~35 steps/s on this loaded box, so 50k steps x 3 seeds is what fits
+    args=(--envs Pendulum-v1 --methods dida "${METHOD:-a-sac}" --seeds ${SEEDS:-0 1 2}
+          --iterations 25 --baseline-steps "${STEPS:-50000}" --baseline-eval-every 5000) ;;
 halfcheetah-dida|walker2d-dida|swimmer-dida|reacher-dida)  # 3 seeds x 50 it. x 10k = 500k steps
     case "$what" in
     halfcheetah-dida) env=HalfCheetah-v5 ;; walker2d-dida) env=Walker2d-v5 ;;
