@@ -95,7 +95,7 @@ def default_grid(iterations: int = 12) -> list[Candidate]:
         r(base, window=15),
         r(base, window=30),
         r(base, state="returns"),
-        r(base, window=15, state="lags+returns"),
+        r(base, state="lags+returns"),
     ]
 
 
