@@ -50,6 +50,17 @@ def test_search_checkpoints_resumes_and_summarises(eurusd_store, tmp_path):
     assert out.stat().st_size > 1000
 
 
+def test_candidates_differing_only_in_state_get_their_own_features(eurusd_store, tmp_path):
+    cands = [
+        Candidate(iterations=3, window=10),
+        Candidate(iterations=3, window=10, state="returns"),
+    ]
+    kw = dict(market=MARKET, fqi=FQI, train_years=(2016,), data_dir=eurusd_store)
+    scores = run_search(cands, [0], tmp_path, **kw)
+    by = scores.pivot_table(index="iteration", columns="state", values="validation_return_pct")
+    assert not (by["lags"] == by["returns"]).all()
+
+
 def test_grid_is_documented_and_refuses_bad_candidates():
     grid = default_grid()
     assert grid[0] == Candidate() and len({c.name for c in grid}) == len(grid)

@@ -64,8 +64,14 @@ def hist_tree_params(p, seed: int) -> dict:
 
 @dataclass(frozen=True)
 class FQIConfig:
+    """FQI's settings. ``iterations=4`` was chosen by ``fxdelay expert search`` on the
+    validation year 2018 only (2019 never read): with the cumulative-change state the
+    2018 score falls as iterations are added (iterations 1-2 score best), and the mean of
+    iterations 2-4 over two seeds (+13.5 %) beat every other setting scored on two seeds
+    (docs/results/fqi_search/)."""
+
     gamma: float = 0.9
-    iterations: int = 8
+    iterations: int = 4
     reward_scale: float = 1e4  # rewards in basis points of the invested amount
     xgb: XGBParams = field(default_factory=XGBParams)
 

@@ -155,7 +155,7 @@ def run_search(
     markets: dict[tuple, Market] = {}
 
     def get_market(cfg: MarketConfig, years: tuple[int, ...]) -> Market:
-        key = (cfg.window, years)
+        key = (cfg, years)  # the whole config: window and state both shape the features
         if key not in markets:
             markets[key] = build_market(cfg, years, data_dir=data_dir)
         return markets[key]
