@@ -17,9 +17,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import joblib
 import numpy as np
-import xgboost as xgb
 
 from fxdelay.backtest.engine import run_backtest
 from fxdelay.common.errors import ModelError
@@ -40,14 +38,15 @@ from fxdelay.common.manifest import (
     write_manifest,
 )
 from fxdelay.learning.dida import (
-    BoostedPolicy,
     DIDAConfig,
     DIDAState,
     expand_to_histories,
+    imitation_agreement,
     predict_table,
     run_dida,
 )
 from fxdelay.learning.expert import Expert, ExpertConfig
+from fxdelay.learning.imitators import imitator_class, load_imitator
 from fxdelay.market.market import Market
 
 
@@ -65,8 +64,7 @@ class DIDARunConfig:
             "delay_s": self.delay_s,
             "seed": self.seed,
         }
-        d["dida"]["trees"].pop("n_jobs", None)
-        d["dida"]["boosted"].pop("nthread", None)
+        d["dida"]["params"].pop("threads", None)  # threads change speed, not the model
         return d
 
     def folder(self, root: Path) -> Path:
@@ -112,37 +110,61 @@ class DIDARun:
         except (OSError, ValueError, KeyError, EOFError) as exc:
             raise DamagedFileError(path, f"numpy cannot read it: {exc}") from None
 
-    def table(self, year: int | str, iteration: int | None = None) -> np.ndarray:
-        return self.tables(year)[(iteration or self.selected) - 1]
-
-    def has_year(self, year: int) -> bool:
+    def has_year(self, year: int | str) -> bool:
         return self._listed(f"tables_{year}.npz")
 
-    def model(self, iteration: int | None = None):
-        """The imitator of an iteration (default: the selected one), loaded from disk."""
-        k = iteration or self.selected
-        if self._listed("imitator.ubj"):
-            path = self._file("imitator.ubj")
-            booster = xgb.Booster()
-            try:
-                booster.load_model(path)
-            except xgb.core.XGBoostError:
-                raise DamagedFileError(path, "XGBoost cannot read it") from None
-            return BoostedPolicy(booster, k * self.config.dida.boosted.rounds)
-        if self._listed("model_selected.joblib") and k == self.selected:
-            path = self._file("model_selected.joblib")
-            try:
-                return joblib.load(path)
-            except Exception as exc:  # joblib/pickle raise many types on a damaged file
-                raise DamagedFileError(
-                    path, f"joblib cannot read it: {type(exc).__name__}"
-                ) from None
-        raise ModelError(f"DIDA run {self.folder} kept no model for iteration {k}")
+    def action_table(
+        self,
+        year: int | str,
+        iteration: int | None = None,
+        market: Callable[[], Market] | None = None,
+    ) -> np.ndarray:
+        """DIDA's action table ``(D, N, 3**n)`` for ``year`` at ``iteration`` (default:
+        the selected one); the one place that decides where it comes from.
 
-    def predict_year(self, market: Market, iteration: int | None = None) -> np.ndarray:
-        """An iteration's table on a year that was not in the store at training time."""
-        n_pending = market.config.with_delay(self.config.delay_s).n_pending
-        return predict_table(self.model(iteration), market.agent_features(), n_pending)
+        ``"train"`` (or the only training year) is the training tables; a year
+        tabulated at training time is read from disk; any other year is predicted
+        with the kept model, on the market ``market()`` builds.
+        """
+        k = iteration or self.selected
+        if not 1 <= k <= self.config.dida.iterations:
+            raise ModelError(
+                f"DIDA run {self.folder} has iterations 1-{self.config.dida.iterations}, not {k}"
+            )
+        train_years = tuple(self.config.expert.train_years)
+        if year != "train" and int(year) in train_years:
+            if len(train_years) > 1:
+                raise ModelError(
+                    "DIDA's training tables cover all training years together "
+                    f"({', '.join(map(str, train_years))}); pick a test or validation year"
+                )
+            year = "train"
+        if self.has_year(year):
+            return self.tables(year)[k - 1]
+        if market is None:
+            raise ModelError(f"DIDA run {self.folder} has no action tables for {year}")
+        m = market()
+        n_pending = m.config.with_delay(self.config.delay_s).n_pending
+        return predict_table(self.model(k), m.agent_features(), n_pending)
+
+    def table(self, year: int | str, iteration: int | None = None) -> np.ndarray:
+        return self.action_table(year, iteration)
+
+    def model(self, iteration: int | None = None):
+        """The imitator of an iteration (default: the selected one), loaded from disk
+        through the registry, its files checked against the manifest first."""
+        k = iteration or self.selected
+        d = self.config.dida
+        cls = imitator_class(d.imitator)
+        if not all(self._listed(n) for n in cls.files()):
+            raise ModelError(f"DIDA run {self.folder} kept no model for iteration {k}")
+        for n in cls.files():
+            self._file(n)
+        n_pending = self.config.expert.market.with_delay(self.config.delay_s).n_pending
+        return load_imitator(d.imitator, self.folder, d.params, self.config.seed, n_pending, k)
+
+    def disk_bytes(self) -> int:
+        return sum(p.stat().st_size for p in self.folder.rglob("*") if p.is_file())
 
 
 def read_dida_run(config: DIDARunConfig, folder: Path, manifest: dict | None = None) -> DIDARun:
@@ -203,22 +225,32 @@ def _read_checkpoint(ckpt: Path, config: DIDARunConfig, years: list, say) -> _Re
                     tables[y].append(z[f"t_{y}"])
         with np.load(ckpt / f"state{done:03d}.npz") as z:
             weights, imitator = z["weights"], z["imitator"]
-        booster = None
-        if (ckpt / f"booster{done:03d}.ubj").exists():
-            booster = xgb.Booster()
-            booster.load_model(ckpt / f"booster{done:03d}.ubj")
-            booster.set_param({"nthread": config.dida.boosted.nthread})
+        d = config.dida
+        n_pending = config.expert.market.with_delay(config.delay_s).n_pending
+        model = None
+        if prog.get("model_prefix"):
+            model = load_imitator(
+                d.imitator, ckpt, d.params, config.seed, n_pending, done, prog["model_prefix"]
+            )
         best = dict(prog["best"])
-        best["model"] = joblib.load(ckpt / best["file"]) if best.get("file") else None
-        if booster is not None:
-            best["model"] = None
+        best["model"] = None
+        if best.get("prefix"):
+            best["model"] = load_imitator(
+                d.imitator,
+                ckpt,
+                d.params,
+                config.seed,
+                n_pending,
+                best["iteration"],
+                best["prefix"],
+            )
     except DamagedFileError as err:
         say(f"{err.path} is damaged ({err.reason}): not resuming from it, DIDA starts over")
         return None
     except Exception as exc:  # numpy/XGBoost/joblib raise many types on a bad file
         say(f"the DIDA checkpoint in {ckpt} is unreadable ({type(exc).__name__}): DIDA starts over")
         return None
-    state = DIDAState(done, weights, prog["rng_state"], imitator, booster)
+    state = DIDAState(done, weights, prog["rng_state"], imitator, model)
     say(
         f"DIDA seed {config.seed} delay {config.delay_s:g}s: resuming after iteration {done} from {ckpt}"
     )
@@ -248,6 +280,9 @@ def train_dida_run(
     delay = config.delay_s
     n_pending = train.config.with_delay(delay).n_pending
     labels = expand_to_histories(expert.label_table(train, delay), n_pending)
+    # the expert's labels on the validation year: the held-out agreement of each iteration
+    val_labels = expand_to_histories(expert.label_table(validation, delay), n_pending)
+    cls = imitator_class(config.dida.imitator)
     markets = {validation.years[0]: validation, **{m.years[0]: m for m in others}}
     feats = {y: m.agent_features() for y, m in markets.items()}
     final = config.folder(root)
@@ -264,10 +299,8 @@ def train_dida_run(
     files: dict[str, dict] = resumed.files if resumed else {}
     best = resumed.best if resumed else {"score": -np.inf, "iteration": 0, "model": None}
     last: dict = {"model": None}
-    if resumed and resumed.state.booster is not None:
-        last["model"] = BoostedPolicy(
-            resumed.state.booster, resumed.state.iteration * config.dida.boosted.rounds
-        )
+    if resumed and resumed.state.model is not None:
+        last["model"] = resumed.state.model
     started = time.perf_counter()
     offset = float(scores[-1]["elapsed_s"]) if scores else 0.0
 
@@ -285,6 +318,12 @@ def train_dida_run(
             "predict_s": round(it.predict_s, 2),
             "validation_return_pct": float(res.stats["Return [%]"]),
             "validation_trades_per_day": float(res.stats["Trades per Day"]),
+            **{
+                f"validation_{k}": v
+                for k, v in imitation_agreement(
+                    tables[validation.years[0]][-1], val_labels, n_pending
+                ).items()
+            },
             "train_return_pct": float(fit_res.stats["Return (Ann.) [%]"]),
             "elapsed_s": round(offset + time.perf_counter() - started, 1),
         }
@@ -295,24 +334,26 @@ def train_dida_run(
                 score=row["validation_return_pct"],
                 iteration=it.iteration,
                 model=it.model if keep_model else None,
-                file=None,
+                prefix=None,
+                names=[],
             )
-            if keep_model and not isinstance(it.model, BoostedPolicy):
-                best["file"] = f"best{it.iteration:03d}.joblib"
-                joblib.dump(it.model, ckpt / best["file"], compress=3)
+            if keep_model and not cls.saves_all_iterations:
+                best["prefix"] = f"best{it.iteration:03d}_"
+                best["names"] = it.model.save(ckpt, best["prefix"])
 
     def on_state(state: DIDAState) -> None:
         i = state.iteration
         new = [f"it{i:03d}.npz", f"state{i:03d}.npz"]
         np.savez_compressed(ckpt / new[0], **{f"t_{y}": tables[y][-1] for y in ["train", *markets]})
         np.savez_compressed(ckpt / new[1], weights=state.weights, imitator=state.imitator)
-        if state.booster is not None:
-            new.append(f"booster{i:03d}.ubj")
-            state.booster.save_model(ckpt / new[-1])
-        if best.get("file") == f"best{i:03d}.joblib":
-            new.append(best["file"])
-        stale = [n for n in files if n.startswith(("state", "booster", "best")) and n not in new]
-        stale = [n for n in stale if n != best.get("file")]
+        prefix = None
+        if state.model is not None:
+            prefix = f"model{i:03d}_"
+            new += state.model.save(ckpt, prefix)
+        if best.get("prefix") == f"best{i:03d}_":
+            new += best["names"]
+        stale = [n for n in files if n.startswith(("state", "model", "best")) and n not in new]
+        stale = [n for n in stale if n not in best.get("names", [])]
         for name in new:
             files[name] = file_record(ckpt / name)
         for name in stale:
@@ -323,6 +364,7 @@ def train_dida_run(
                 "key": config.key(),
                 "iteration": i,
                 "rng_state": state.rng_state,
+                "model_prefix": prefix,
                 "scores": scores,
                 "best": {k: v for k, v in best.items() if k != "model"},
                 "files": files,
@@ -334,7 +376,9 @@ def train_dida_run(
         say(
             f"DIDA seed {config.seed} delay {delay:g}s: iteration {i}/{config.dida.iterations}: "
             f"validation {row['validation_return_pct']:+.2f} %, {row['validation_trades_per_day']:.1f} trades/day, "
-            f"{row['buffer_rows']:,} rows, fit {row['fit_s']:.0f} s ({row['elapsed_s']:.0f} s)"
+            f"agreement {row['validation_agreement_expert_path']:.3f} (expert path) / "
+            f"{row['validation_agreement_own_path']:.3f} (own path), {row['buffer_rows']:,} rows, "
+            f"fit {row['fit_s']:.1f} s, tables {row['predict_s']:.1f} s ({row['elapsed_s']:.0f} s)"
         )
 
     run_dida(
@@ -353,10 +397,10 @@ def train_dida_run(
         np.savez_compressed(tmp / "tables_train.npz", tables=np.stack(train_tables))
         for y in markets:
             np.savez_compressed(tmp / f"tables_{y}.npz", tables=np.stack(tables[y]))
-        if isinstance(last["model"], BoostedPolicy):
-            last["model"].booster.save_model(tmp / "imitator.ubj")
+        if cls.saves_all_iterations:
+            last["model"].save(tmp)  # holds every iteration
         elif keep_model and best["model"] is not None:
-            joblib.dump(best["model"], tmp / "model_selected.joblib", compress=3)
+            best["model"].save(tmp)  # the only forest a later command can need
         write_json_atomic(tmp / "scores.json", scores)
         write_manifest(
             tmp,
