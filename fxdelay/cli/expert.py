@@ -136,5 +136,9 @@ def _search(a: argparse.Namespace) -> int:
         scores, summary, f"FQI search, scored on {cfg.validation_year} only", out / "search.png"
     )
     print(summary.to_string(index=False, float_format=lambda x: f"{x:.2f}"))
-    print(f"chosen (highest score): {summary.iloc[0]['candidate']}; figure {out / 'search.png'}")
+    chosen = best_candidate(summary)
+    print(
+        f"chosen (highest score on at least two seeds): {chosen['candidate']} "
+        f"({chosen['score']:+.2f} %); figure {out / 'search.png'}"
+    )
     return 0
