@@ -132,7 +132,7 @@ def test_spread_from_data_column():
     [
         ({"spread": -1e-5}, "spread"),
         ({"delay_s": -1}, "delay"),
-        ({"session_start": "17:00", "session_end": "07:00"}, "session"),
+        ({"session_start": "07:00", "session_end": "07:00"}, "session"),
         ({"session_start": "7h"}, "HH:MM"),
         ({"spread": "wide"}, "spread"),
     ],

@@ -46,7 +46,8 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
     g.add_argument(
         "--session",
         default=f"{D.market.session_start}-{D.market.session_end}",
-        help="trading session in UTC, HH:MM-HH:MM (default 07:00-17:00)",
+        help="trading session in UTC, HH:MM-HH:MM (default 07:00-17:00); an end before the "
+        "start runs overnight (22:00-06:00), booked on the day it starts",
     )
     g.add_argument(
         "--invested", type=float, default=D.market.invested_usd, help="invested amount in USD"

@@ -30,6 +30,15 @@ class MarketConfig:
     column. ``delay_s`` is the execution delay as a duration: an order decided at a
     bar close is filled ``delay_s`` seconds later. Session times are UTC, the
     session is one episode: flat at its start, forced flat at its end.
+
+    A session whose end is earlier than its start runs overnight (``22:00-06:00``:
+    the Sydney/Tokyo hours, which traders run across midnight UTC). Its decision day
+    is the day it *starts*: the session of 2019-01-02 runs from 2019-01-02 22:00 to
+    2019-01-03 06:00, its P&L is that day's, and a year holds the sessions that start
+    in it. The time-of-day feature keeps counting past midnight (22 ... 29.98 h), so
+    it grows through the session as it does for a daytime one. With a constant
+    spread such hours flatter (DESIGN.md §6: real spreads are several pips around the
+    22:00 UTC rollover); ``spread="data"`` is the honest setting there.
     """
 
     symbol: str = "EURUSD"
@@ -56,9 +65,12 @@ class MarketConfig:
             raise ConfigError(f"state window must be at least 1 minute, got {self.window}")
         if not 0 <= self.min_session_coverage <= 1:
             raise ConfigError("min_session_coverage must lie in [0, 1]")
-        if self.session_start_min >= self.session_end_min:
+        if self.session_start_min == 24 * 60:
+            raise ConfigError(f"session start {self.session_start} is the end of the day")
+        if self.session_start_min == self.session_end_min:
             raise ConfigError(
-                f"session {self.session_start}-{self.session_end} is empty: start must precede end"
+                f"session {self.session_start}-{self.session_end} is empty: start and end are "
+                "the same time (use 00:00-24:00 for a whole day)"
             )
 
     @property
@@ -70,9 +82,15 @@ class MarketConfig:
         return _minutes_of(self.session_end)
 
     @property
+    def overnight(self) -> bool:
+        """True when the session crosses midnight UTC (its end is before its start)."""
+        return self.session_end_min < self.session_start_min
+
+    @property
     def steps_per_day(self) -> int:
-        """Decisions per session: one at each minute boundary from start to end - 1 min."""
-        return self.session_end_min - self.session_start_min
+        """Decisions per session: one at each minute boundary from start to end - 1 min
+        (across midnight for an overnight session)."""
+        return (self.session_end_min - self.session_start_min) % (24 * 60) or 24 * 60
 
     @property
     def n_pending(self) -> int:

@@ -10,6 +10,7 @@ from matplotlib.axes import Axes
 from matplotlib.colors import ListedColormap
 from matplotlib.figure import Figure
 from matplotlib.patches import Patch
+from matplotlib.ticker import FuncFormatter
 
 ACTION_COLOURS = ListedColormap(["#d62728", "#f2f2f2", "#2ca02c"])  # short, flat, long
 
@@ -51,6 +52,8 @@ def plot_policy_heatmap(
         vmax=1,
         extent=(h0, h1, n_rows, 0),
     )
+    # an overnight session runs past 24 h on the axis; label the clock time
+    ax.xaxis.set_major_formatter(FuncFormatter(lambda h, _pos: f"{h % 24:g}"))
     ax.set_xlabel("time of day (UTC, hours)")
     ax.set_ylabel("day of the year" if n_rows <= 366 else f"days since {days[0].date()}")
     ax.set_title(title, fontsize=10)
