@@ -13,6 +13,7 @@ from stage_helpers import TINY, TINY_ARGS, stores
 
 from fxdelay.cli.main import main
 from fxdelay.common.integrity import DamagedFileError, read_verified
+from fxdelay.common.lock import resume_path
 from fxdelay.learning.expert import expert_dir
 from fxdelay.pipeline import Pipeline
 from fxdelay.reports import load_report, write_year_report
@@ -145,3 +146,48 @@ def test_a_damaged_report_is_refused_by_name_and_rewritten_by_backtest(base, tmp
     rep = load_report(dest / "2019")
     assert set(rep.policies) == set(yr.results)
     assert "waiting" not in capsys.readouterr().err
+
+
+class _Stop(Exception):
+    pass
+
+
+def _stop_at(text, said):
+    def say(msg):
+        said.append(msg)
+        if text in msg:
+            raise _Stop(msg)
+
+    return say
+
+
+@pytest.mark.parametrize(
+    "stop, bad, stage",
+    [
+        ("FQI iteration 2/4", "iter02_a1.ubj", "FQI"),
+        ("delay 10s: iteration 2/4", "state002.npz", "DIDA"),
+    ],
+)
+def test_a_damaged_checkpoint_is_not_resumed_from(base, tmp_path, stop, bad, stage):
+    """A run interrupted after iteration 2 leaves a checkpoint; one of its files damaged,
+    the next run says so in one line, starts the stage over and ends identical."""
+    pipe, yr, _ = base
+    said: list[str] = []
+    run = Pipeline(TINY, data_dir=pipe.data_dir, reports_root=tmp_path, progress=None)
+    run._markets = pipe._markets
+    run.say = _stop_at(stop, said)
+    with pytest.raises(_Stop):
+        run.evaluate_year(2019)
+    folder = _expert_folder(tmp_path) if stage == "FQI" else _dida_folder(tmp_path)
+    ckpt = resume_path(folder)
+    assert not folder.exists() and (ckpt / bad).is_file()
+    _garble(ckpt / bad)
+    said.clear()
+    again = Pipeline(TINY, data_dir=pipe.data_dir, reports_root=tmp_path, progress=said.append)
+    again._markets = pipe._markets
+    yr2 = again.evaluate_year(2019)
+    notes = [m for m in said if "is damaged (" in m]
+    assert len(notes) == 1 and bad in notes[0] and f"{stage} starts over" in notes[0], said
+    assert not any("resuming FQI after" in m or "resuming after" in m for m in said)
+    pd.testing.assert_frame_equal(yr2.stats_table(), yr.stats_table())
+    assert not ckpt.exists()

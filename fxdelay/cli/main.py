@@ -67,7 +67,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"fxdelay: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print("fxdelay: interrupted; nothing half-written was kept.", file=sys.stderr)
+        print(
+            "fxdelay: interrupted; nothing half-written was kept (finished FQI and DIDA "
+            "iterations are resumed by the next run).",
+            file=sys.stderr,
+        )
         return 130
 
 
