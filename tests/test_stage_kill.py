@@ -125,3 +125,27 @@ def test_two_backtests_on_one_reports_folder(uninterrupted, eurusd_store, tmp_pa
     read_verified(tmp_path / "2019")
     leftovers = [p.name for p in tmp_path.rglob(".*") if not p.name.endswith(".lock")]
     assert leftovers == [], leftovers
+
+
+def test_backtest_killed_from_outside_resumes_identically(uninterrupted, eurusd_store, tmp_path):
+    """`fxdelay backtest` SIGKILLed by another process the moment it reports DIDA's first
+    iteration (wherever it has got to by then): no report, no DIDA folder that looks
+    finished, and the rerun ends with the uninterrupted run's numbers."""
+    args = ("backtest", "--year", "2019", *stores(eurusd_store, tmp_path), *TINY_ARGS)
+    proc = cli(*args, wait=False)
+    seen, deadline = "", time.monotonic() + 240
+    while "delay 10s: iteration 1/4" not in seen and time.monotonic() < deadline:
+        ready, _, _ = select.select([proc.stderr], [], [], 1.0)
+        if ready:
+            seen += proc.stderr.readline()
+    proc.kill()  # SIGKILL
+    proc.communicate(timeout=60)
+    assert proc.returncode == -signal.SIGKILL, seen
+    assert not (tmp_path / "2019").exists()
+    assert not _dida(tmp_path).exists() or read_verified(_dida(tmp_path))
+    again = cli(*args)
+    assert again.returncode == 0, again.stderr
+    assert "resuming after iteration" in again.stderr or "reusing" in again.stderr
+    expected = pd.read_csv(uninterrupted / "2019" / "stats.csv", index_col=0)
+    got = pd.read_csv(tmp_path / "2019" / "stats.csv", index_col=0)
+    pd.testing.assert_frame_equal(got, expected)
