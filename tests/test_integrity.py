@@ -156,3 +156,13 @@ def test_manifest_is_written_last_and_json(tmp_path):
     folder = _stage(tmp_path / "s")
     man = json.loads((folder / "manifest.json").read_text())
     assert man["kind"] == "test" and "versions" in man and "config_hash" in man
+
+
+def test_staged_folders_follow_the_umask(tmp_path):
+    old = os.umask(0o022)
+    try:
+        folder = _stage(tmp_path / "s")
+    finally:
+        os.umask(old)
+    assert folder.stat().st_mode & 0o777 == 0o755
+    assert (folder / "manifest.json").stat().st_mode & 0o777 == 0o644
