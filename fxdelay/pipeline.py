@@ -58,8 +58,18 @@ class RunConfig:
             raise ConfigError("at least one seed is needed")
 
     @property
+    def train_market(self) -> MarketConfig:
+        """The market the stages learn and select on: this one under the linear fill
+        model. A fill model is a lens on the test year: every model replays the same
+        experts and DIDA tables, so the differences between models are the fill's
+        alone, and ``--price-model`` never retrains a stage."""
+        return dataclasses.replace(self.market, price_model="linear")
+
+    @property
     def expert(self) -> ExpertConfig:
-        return ExpertConfig(self.market, self.fqi, tuple(self.train_years), self.validation_year)
+        return ExpertConfig(
+            self.train_market, self.fqi, tuple(self.train_years), self.validation_year
+        )
 
     def dida_run(
         self, seed: int, delay_s: float | None = None, full: bool = False
@@ -92,15 +102,22 @@ class Pipeline:
         self._experts: dict[int, Expert] = {}
 
     # -- data ----------------------------------------------------------------------------
-    def market(self, years: int | Sequence[int]) -> Market:
+    def market(
+        self, years: int | Sequence[int], train: bool = False, price_model: str | None = None
+    ) -> Market:
+        """The market of ``years`` under the configured fill model, or under the linear
+        one the stages train on (``train``), or under ``price_model``."""
         key = (
             (int(years),)
             if isinstance(years, int | np.integer)
             else tuple(sorted(int(y) for y in years))
         )
-        if key not in self._markets:
-            self._markets[key] = build_market(self.config.market, key, data_dir=self.data_dir)
-        return self._markets[key]
+        cfg = self.config.train_market if train else self.config.market
+        if price_model is not None:
+            cfg = dataclasses.replace(cfg, price_model=price_model)
+        if (key, cfg.price_model) not in self._markets:
+            self._markets[key, cfg.price_model] = build_market(cfg, key, data_dir=self.data_dir)
+        return self._markets[key, cfg.price_model]
 
     def store_years(self) -> list[int]:
         from fxdelay.data import available_years
@@ -128,8 +145,8 @@ class Pipeline:
             expert = train_expert(
                 cfg,
                 seed,
-                self.market(cfg.train_years),
-                self.market(cfg.validation_year),
+                self.market(cfg.train_years, train=True),
+                self.market(cfg.validation_year, train=True),
                 self.root,
                 progress=self.say,
             )
@@ -159,9 +176,9 @@ class Pipeline:
         return train_dida_run(
             cfg,
             expert,
-            self.market(cfg.expert.train_years),
-            self.market(cfg.expert.validation_year),
-            [self.market(y) for y in extra],
+            self.market(cfg.expert.train_years, train=True),
+            self.market(cfg.expert.validation_year, train=True),
+            [self.market(y, train=True) for y in extra],
             self.root,
             progress=self.say,
         )
@@ -187,10 +204,14 @@ class Pipeline:
         runs: dict[int, DIDARun] = {}
         runs0: dict[int, DIDARun] = {}
         experts: dict[int, Expert] = {}
+        policies: dict[str, tuple[np.ndarray, float]] = {}
         for seed in cfg.seeds:
             expert = experts[seed] = self.expert(seed)
             run = runs[seed] = self.dida(seed)
             table = expert.table(market)
+            policies[f"expert (no delay) seed {seed}"] = (table, 0.0)
+            policies[f"naive ({delay:g}s) seed {seed}"] = (table, delay)
+            policies[f"DIDA ({delay:g}s) seed {seed}"] = (self.dida_table(run, year), delay)
             results[f"expert_seed{seed}"] = run_backtest(
                 market, table, delay_s=0.0, name=f"expert (no delay) seed {seed}"
             )
@@ -224,7 +245,44 @@ class Pipeline:
         comparison = compare_year(
             {k: r.daily.to_numpy() for k, r in results.items()}, cfg.seeds, cfg.bootstrap
         )
-        return YearResults(year, cfg, market, results, runs, experts, sweep, comparison, runs0)
+        yr = YearResults(year, cfg, market, results, runs, experts, sweep, comparison, runs0)
+        if cfg.market.price_model != "linear":
+            yr.fill_models = self.fill_models(year, policies)
+        return yr
+
+    def fill_models(
+        self, year: int, policies: dict[str, tuple[np.ndarray, float]], bridge_seeds: int = 5
+    ) -> pd.DataFrame:
+        """What the configured fill model changes against the line, for the same tables:
+        over the year (day-block intervals) and, where the store holds ticks for some
+        days of the year, over those days against the real ticks too (half-hour blocks).
+        A bridge is drawn with ``bridge_seeds`` path seeds, to show its spread."""
+        from fxdelay.backtest.fill_costs import compare_fill_models
+        from fxdelay.data import available_years, load_ticks
+        from fxdelay.market.prices import parse_price_model
+
+        name = self.config.market.price_model
+        spec, seed = parse_price_model(name)
+        line = self.market(year, price_model="linear")
+        models = {name: self.market(year)}
+        if spec.name == "bridge":
+            for s in range(seed + 1, seed + bridge_seeds):
+                models[f"bridge:{s}"] = self.market(year, price_model=f"bridge:{s}")
+        table = compare_fill_models(line, models, policies, self.config.bootstrap)
+        table.insert(0, "period", f"{year}")
+        sym = self.config.market.symbol
+        if year not in available_years(sym, self.data_dir, dataset="ticks"):
+            return table
+        ticks = load_ticks(sym, years=year, data_dir=self.data_dir, columns=["bid"])
+        days = pd.DatetimeIndex(np.unique(ticks.index.floor("D")))
+        days = days[line.days.get_indexer(days) >= 0]
+        if len(days) == 0:
+            return table
+        if spec.name != "fine":
+            models["real ticks"] = self.market(year, price_model="fine")
+        ticks_table = compare_fill_models(line, models, policies, self.config.bootstrap, days)
+        ticks_table.insert(0, "period", f"tick days {', '.join(f'{d:%Y-%m-%d}' for d in days)}")
+        return pd.concat([table, ticks_table], ignore_index=True)
 
     def imitator0_table(self, run0: DIDARun, year: int, delay_s: float) -> np.ndarray:
         """The 0-s imitator's table, widened to the pending actions of ``delay_s``: it
@@ -283,6 +341,7 @@ class YearResults:
     comparison: YearComparison | None = None
     runs0: dict[int, DIDARun] = field(default_factory=dict)  # the 0-s imitators (decomposition)
     spreads: pd.DataFrame | None = None  # spread sensitivity table (see spread_sensitivity)
+    fill_models: pd.DataFrame | None = None  # the fill model against the line (--price-model)
 
     def stats_table(self) -> pd.DataFrame:
         return pd.DataFrame({k: r.stats for k, r in self.results.items()}).T

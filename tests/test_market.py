@@ -63,12 +63,37 @@ def test_feature_tables_shape_dtype_and_content(market2019, bars2019):
     assert f[d, 150, 60] == pytest.approx(9.5)
 
 
-@pytest.mark.parametrize("delay_s", [0.0, 10.0, 90.0])
-def test_no_feature_or_decision_uses_the_future(bars2019, delay_s):
-    """Scramble every price from an instant on; nothing known before it may change."""
-    cfg = MarketConfig(delay_s=delay_s)
-    cut = pd.Timestamp("2019-06-12 11:17", tz="UTC")
-    base = build_market(cfg, 2019, bars=bars2019)
+@pytest.fixture(scope="module")
+def ticks2019(tick_store):
+    from fxdelay.data import load_ticks
+
+    return load_ticks(data_dir=tick_store)
+
+
+@pytest.mark.parametrize(
+    "model, delay_s",
+    [
+        ("linear", 0.0),
+        ("linear", 10.0),
+        ("linear", 90.0),
+        ("calibrated", 10.0),
+        ("calibrated", 90.0),
+        ("bridge", 10.0),
+        ("bridge:3", 90.0),
+        ("fine", 10.0),
+        ("fine", 90.0),
+    ],
+)
+def test_no_feature_or_decision_uses_the_future(bars2019, request, model, delay_s):
+    """Scramble every price from an instant on; nothing known before it may change.
+
+    For ``fine`` the instant lies inside the two tick days and the ticks after it are
+    scrambled too; ``calibrated`` is fitted on the untouched tick days both times."""
+    cfg = MarketConfig(delay_s=delay_s, price_model=model)
+    fine_model = model == "fine"
+    cut = pd.Timestamp("2019-02-05 11:17" if fine_model else "2019-06-12 11:17", tz="UTC")
+    ticks = request.getfixturevalue("ticks2019") if model in ("fine", "calibrated") else None
+    base = build_market(cfg, 2019, bars=bars2019, ticks=ticks)
     shifted = bars2019.copy()
     later = shifted.index >= cut
     rng = np.random.default_rng(0)
@@ -77,7 +102,16 @@ def test_no_feature_or_decision_uses_the_future(bars2019, delay_s):
         shifted.loc[later, c] = shifted.loc[later, c] * noise
     # the bar opening at the cut keeps its open (known at the cut) but not the rest
     shifted.loc[cut, "open"] = bars2019.loc[cut, "open"]
-    other = build_market(cfg, 2019, bars=shifted)
+    other_ticks = ticks
+    if fine_model:
+        other_ticks = ticks.copy()
+        after = other_ticks.index >= cut
+        other_ticks.loc[after, "bid"] *= 1 + rng.normal(0, 1e-3, after.sum())
+    elif model == "calibrated":
+        other_ticks = ticks  # the calibration's own data are not what is scrambled here
+    other = build_market(cfg, 2019, bars=shifted, ticks=other_ticks)
+    if model == "calibrated":  # fitted on the same tick days both times
+        np.testing.assert_array_equal(base.price_model.coef, other.price_model.coef)
     times = base.decision_times().tz_localize(None).to_numpy().reshape(base.n_days, base.steps)
     known = times < cut.tz_localize(None).to_datetime64()
     assert known.sum() > 0 and (~known).sum() > 0

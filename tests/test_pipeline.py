@@ -272,3 +272,43 @@ def test_analysis_notebook_runs(small_run):
         if c.cell_type == "code"
         for o in c.get("outputs", [])
     )
+
+
+def test_cli_price_models_replay_the_same_policies(
+    small_run, eurusd_store, eurusd_ticks, tmp_path, capsys
+):
+    """--price-model from the CLI: no stage retrains, the manifest records the model, the
+    report adds the fill model against the line and, on the tick days, the real ticks."""
+    import shutil
+
+    import pandas as pd
+
+    from fxdelay.data import import_files
+
+    _, yr, _, _, root = small_run
+    store = tmp_path / "store"
+    shutil.copytree(eurusd_store, store)
+    import_files([eurusd_ticks], data_dir=store)
+    args = ["backtest", "--year", "2019", *stores(store, root), *SMALL_ARGS]
+    assert main([*args, "--out", str(tmp_path / "linear")]) == 0  # trains or reuses
+    assert not (tmp_path / "linear" / "fill_models.csv").exists()
+    capsys.readouterr()
+    for model in ("calibrated", "bridge", "fine"):
+        out = tmp_path / model
+        assert main([*args, "--price-model", model, "--out", str(out)]) == 0
+        assert "training" not in capsys.readouterr().err
+        manifest = json.loads((out / "manifest.json").read_text())
+        assert manifest["config"]["market"]["price_model"] == model
+        assert manifest["price_model"]["name"] == model
+        fills = pd.read_csv(out / "fill_models.csv")
+        assert fills["period"].str.startswith("tick days 2019-02-04, 2019-02-05").any()
+        if model == "bridge":  # several path seeds, to show the spread
+            assert fills["model"].str.startswith("bridge:").sum() >= 4
+        no_delay = fills[
+            fills["policy"].str.startswith("expert (no delay)") & (fills["model"] != "real ticks")
+        ]
+        if model != "fine":  # orders at the bar boundaries fill at the open in every bar model
+            assert (no_delay["minus_line_bp"].dropna().abs() < 1e-9).all()
+    assert main([*args, "--price-model", "cubic"]) == 2
+    err = capsys.readouterr().err
+    assert "unknown intra-bar price model 'cubic'" in err and len(err.strip().splitlines()) == 1

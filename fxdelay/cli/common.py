@@ -12,6 +12,7 @@ from fxdelay.common.errors import ConfigError
 from fxdelay.learning.dida import BoostedParams, DIDAConfig, ExtraTreesParams
 from fxdelay.learning.fqi import FQIConfig, XGBParams
 from fxdelay.market.config import MarketConfig
+from fxdelay.market.prices import PRICE_MODELS
 from fxdelay.pipeline import RunConfig
 
 D = RunConfig()
@@ -54,8 +55,12 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
     g.add_argument(
         "--price-model",
         default=D.market.price_model,
-        choices=["linear"],
-        help="intra-bar price model",
+        metavar="MODEL",
+        help="where an order fills inside the minute bar: "
+        + "; ".join(f"{k} ({v.help})" for k, v in PRICE_MODELS.items())
+        + ". Stages always train under linear; another model replays the same policies on "
+        "the test year and the report adds what it changes against the line, with the real "
+        "ticks where the store has them (default linear)",
     )
     g = p.add_argument_group("learning")
     g.add_argument(

@@ -56,6 +56,9 @@ class MarketConfig:
             raise ConfigError(f"state window must be at least 1 minute, got {self.window}")
         if not 0 <= self.min_session_coverage <= 1:
             raise ConfigError("min_session_coverage must lie in [0, 1]")
+        from fxdelay.market.prices import parse_price_model
+
+        parse_price_model(self.price_model)  # ConfigError for an unknown model
         if self.session_start_min >= self.session_end_min:
             raise ConfigError(
                 f"session {self.session_start}-{self.session_end} is empty: start must precede end"

@@ -17,7 +17,15 @@ import pandas as pd
 from fxdelay.common.errors import ConfigError, DataError
 from fxdelay.market.config import PIP, MarketConfig
 from fxdelay.market.grid import MinuteGrid, grid_from_bars
-from fxdelay.market.prices import FinePriceModel, PriceModel, _split_offset, make_price_model
+from fxdelay.market.prices import (
+    FinePriceModel,
+    PriceModel,
+    Ticks,
+    _split_offset,
+    calibrate,
+    make_price_model,
+    parse_price_model,
+)
 
 
 @dataclass
@@ -153,12 +161,15 @@ def build_market(
     bars: pd.DataFrame | None = None,
     data_dir: str | None = None,
     fine: FinePriceModel | None = None,
+    ticks: Ticks | pd.DataFrame | None = None,
 ) -> Market:
     """The market of ``years`` (UTC calendar years) under ``config``.
 
     Bars come from the store (``data_dir``) unless a ``bars`` frame is given. Two days
     of context on each side feed the state window before the first session and the
-    fills after the last.
+    fills after the last. Price models that need ticks (``fine``, ``calibrated``) take
+    ``ticks`` (a :class:`Ticks` or a ``load_ticks`` frame) or ``fine``, else the
+    store's ticks; ``calibrated`` is fitted on the session minutes of the tick days.
     """
     if years is None:
         if bars is None:
@@ -198,5 +209,64 @@ def build_market(
         )
     first = grid.index_of(days) + config.session_start_min
     decision_idx = first[:, None] + np.arange(config.steps_per_day + 1)[None, :]
-    model = make_price_model(config.price_model, fine)
+    model = _price_model(config, bars, data_dir, fine, ticks, start, end)
     return Market(config, grid, model, days, decision_idx.astype(np.int64))
+
+
+def _price_model(config, bars, data_dir, fine, ticks, start, end) -> PriceModel:
+    """Resolve ``config.price_model`` with the data it needs (see PRICE_MODELS)."""
+    spec, _ = parse_price_model(config.price_model)
+    if spec.needs is None:
+        return make_price_model(config.price_model)
+    if isinstance(ticks, pd.DataFrame):
+        ticks = Ticks.from_frame(ticks)
+    if ticks is None and fine is not None:
+        ticks = Ticks(fine.times_ns, fine.bids)
+    from_store = ticks is None
+    if from_store:
+        ticks = _store_ticks(
+            config, data_dir, None if spec.needs == "calibration" else (start, end)
+        )
+    if spec.needs == "ticks":
+        return make_price_model(config.price_model, ticks=ticks)
+    if from_store or not _covers(bars, ticks):
+        from fxdelay.data import load_bars
+
+        day = pd.Timedelta(days=1)
+        first = pd.Timestamp(int(ticks.times_ns[0]), tz="UTC").floor("D")
+        last = pd.Timestamp(int(ticks.times_ns[-1]), tz="UTC").floor("D") + day
+        bars = load_bars(config.symbol, start=first, end=last, data_dir=data_dir)
+    model = calibrate(bars, ticks, config.session_start_min, config.session_end_min)
+    return make_price_model(config.price_model, calibration=model)
+
+
+def _covers(bars: pd.DataFrame, ticks: Ticks) -> bool:
+    idx = pd.DatetimeIndex(bars.index).as_unit("ns").asi8
+    return len(idx) > 0 and idx[0] <= ticks.times_ns[0] and idx[-1] >= ticks.times_ns[-1] - 60e9
+
+
+def _store_ticks(config: MarketConfig, data_dir, period) -> Ticks:
+    from fxdelay.data import available_years, load_ticks
+
+    have = available_years(config.symbol, data_dir=data_dir, dataset="ticks")
+    what = f"price model {config.price_model!r} needs ticks"
+    if not have:
+        raise ConfigError(
+            f"{what} and the store holds none for {config.symbol}: import Dukascopy .bi5 files "
+            "with `fxdelay data import` (or `fxdelay data download --source dukascopy`)"
+        )
+    if period is None:
+        return Ticks.from_frame(load_ticks(config.symbol, data_dir=data_dir, columns=["bid"]))
+    start, end = period
+    years = [y for y in have if start.year <= y <= (end - pd.Timedelta(1, "ns")).year]
+    frame = (
+        load_ticks(config.symbol, start=start, end=end, data_dir=data_dir, columns=["bid"])
+        if years
+        else None
+    )
+    if frame is None or frame.empty:
+        raise ConfigError(
+            f"{what} but the store has none between {start:%Y-%m-%d} and {end:%Y-%m-%d} "
+            f"(it holds ticks for {', '.join(map(str, have))})"
+        )
+    return Ticks.from_frame(frame)

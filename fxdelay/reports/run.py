@@ -53,7 +53,7 @@ def _heatmaps(pipe: Pipeline, yr: YearResults, folder: Path) -> list[tuple[str, 
     out: list[tuple[str, Path]] = []
     start = cfg.market.session_start_min
     n_pending = cfg.market.n_pending
-    train = pipe.market(cfg.train_years)
+    train = pipe.market(cfg.train_years, train=True)
     for seed, expert in yr.experts.items():
         run = yr.runs[seed]
         for label, market in ((str(yr.year), yr.market), ("train", train)):
@@ -168,6 +168,17 @@ def _html(
             f"is 0.30 pip. {html.escape(spread_verdict(spreads))}</p>",
             spread_pivot(spreads).to_html(),
         ]
+    fills = getattr(yr, "fill_models", None)
+    if fills is not None:
+        parts += [
+            f"<h2>Fill model: {html.escape(yr.config.market.price_model)} against the line</h2>",
+            "<p>The same policies (trained under the linear fill) replayed with orders filled "
+            "by the chosen intra-bar model; returns in basis points of the invested amount, "
+            "the difference to the line with its 95 % paired bootstrap interval (day blocks "
+            "over the year, half-hour blocks over the tick days, where the real ticks are "
+            "the reference). An interval that contains 0 is no more than noise.</p>",
+            fills.to_html(index=False, float_format=lambda x: f"{x:.2f}"),
+        ]
     parts += ["<h2>Policy heatmaps</h2><div class='grid'>"]
     parts += [
         f"<figure>{_img(p)}<figcaption>{html.escape(t)}</figcaption></figure>" for t, p in heatmaps
@@ -205,6 +216,9 @@ def write_year_report(pipe: Pipeline, yr: YearResults, out: Path, command: str =
             yr.spreads.to_csv(tmp / "spreads.csv", index=False)
             payload["spreads"] = yr.spreads.to_dict(orient="records")
             payload["spreads_verdict"] = spread_verdict(yr.spreads)
+        if getattr(yr, "fill_models", None) is not None:
+            yr.fill_models.to_csv(tmp / "fill_models.csv", index=False)
+            payload["fill_models"] = yr.fill_models.to_dict(orient="records")
         write_json_atomic(tmp / "stats.json", payload)
         pd.DataFrame({k: r.daily for k, r in yr.results.items()}).to_csv(tmp / "daily_returns.csv")
         figures = {"equity": tmp / "equity.png"}
@@ -259,6 +273,7 @@ def write_year_report(pipe: Pipeline, yr: YearResults, out: Path, command: str =
             expert_iterations={str(s): e.iteration for s, e in yr.experts.items()},
             dida_selected={str(s): r.selected for s, r in yr.runs.items()},
             dida_runs={str(s): str(r.folder) for s, r in yr.runs.items()},
+            price_model=yr.market.price_model.describe(),
             command=command,
         )
         manifest = read_json(manifest_path)
