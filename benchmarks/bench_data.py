@@ -15,9 +15,9 @@ import tempfile
 import zipfile
 from pathlib import Path
 
-from timing import timed
+from timing import timed, timed_cpu
 
-from fxdelay.data import import_files, load_bars, load_ticks, store_info
+from fxdelay.data import import_files, load_bars, store_info
 
 ROOT = Path(__file__).resolve().parents[1]
 SHARED = ROOT.parent / "shared" / "data" / "eurusd"
@@ -40,10 +40,13 @@ def bench_import(label: str, paths: list[Path], repeat: int = 3) -> None:
         with tempfile.TemporaryDirectory() as d:
             return import_files(paths, data_dir=d)
 
-    dt, r = timed(once, repeat=repeat)
+    dt, cpu, r = timed_cpu(once, repeat=repeat)
     rows = sum(f.rows + f.duplicates + len(f.dropped) for f in r.files)
-    rows += sum(f.rows for f in r.tick_files)
-    print(f"import {label:<38} {rows:>9,} rows  {dt:6.3f} s  {rows / dt:>12,.0f} rows/s")
+    rows += sum(f.rows for f in getattr(r, "tick_files", []))
+    print(
+        f"import {label:<38} {rows:>9,} rows  {dt:6.3f} s  {rows / dt:>11,.0f} rows/s"
+        f"  (CPU {cpu:.3f} s, {rows / cpu:>11,.0f} rows/CPU-s)"
+    )
 
 
 def main() -> int:
@@ -57,7 +60,7 @@ def main() -> int:
             csv = Path(zf.extract(member, tmp))
         bench_import("HistData year 2019 (extracted .csv)", [csv])
     bench_import("2018 EMM quarters (4 x .csv.gz)", sorted((PREPARED / "2018").glob("*.csv.gz")))
-    if TICKS.is_dir():
+    if TICKS.is_dir() and "--no-ticks" not in sys.argv:
         ticks = sorted(TICKS.rglob("*h_ticks.bi5"))
         bench_import(f"Dukascopy ticks ({len(ticks)} hour .bi5)", ticks)
     with tempfile.TemporaryDirectory() as d:
@@ -84,7 +87,9 @@ def main() -> int:
         cmd = [sys.executable, "-m", "fxdelay", "data", "info", "--data-dir", d]
         dt, _ = timed(lambda: subprocess.run(cmd, capture_output=True, check=True), repeat=3)
         print(f"`fxdelay data info` four years (process)    {dt:6.3f} s  (target < 1)")
-        if TICKS.is_dir():
+        if TICKS.is_dir() and "--no-ticks" not in sys.argv:
+            from fxdelay.data import load_ticks
+
             import_files([TICKS], data_dir=d)
             dt, t = timed(lambda: load_ticks(data_dir=d), repeat=5)
             print(f"load_ticks two days          {len(t):>9,} ticks {dt * 1000:7.1f} ms")

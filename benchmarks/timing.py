@@ -17,3 +17,15 @@ def timed(fn: Callable[[], T], repeat: int = 1) -> tuple[float, T]:
         out = fn()
         best = min(best, time.perf_counter() - t)
     return best, out  # type: ignore[return-value]
+
+
+def timed_cpu(fn: Callable[[], T], repeat: int = 1) -> tuple[float, float, T]:
+    """Best wall time and best CPU time (this process, all threads) of ``repeat`` calls,
+    and the last call's result. On a shared machine the CPU time is the steadier figure."""
+    best, best_cpu, out = float("inf"), float("inf"), None
+    for _ in range(repeat):
+        t, c = time.perf_counter(), time.process_time()
+        out = fn()
+        best = min(best, time.perf_counter() - t)
+        best_cpu = min(best_cpu, time.process_time() - c)
+    return best, best_cpu, out  # type: ignore[return-value]

@@ -19,7 +19,7 @@ DATA_DIR is --data-dir, else $FXDELAY_DATA, else ./data.
             headered CSV with --format csv, Dukascopy .bi5 ticks and minute candles)
             and merge them into the store
   info      bar counts per year and month, first/last bar, gaps, tick coverage
-  download  fetch HistData.com yearly zips and import them
+  download  fetch HistData.com yearly zips or Dukascopy hour tick files and import them
 
 Example: fxdelay data import raw/prepared raw/HISTDATA_COM_ASCII_EURUSD_M12019.zip
          fxdelay data info"""
@@ -75,10 +75,17 @@ the ticks per UTC day with their median spread. A complete HistData year has abo
 371,000-373,000 bars. Answers from the summaries the import stored in each file."""
 
 DOWNLOAD_HELP = """\
-Download HistData.com's free one-minute bid bars (ASCII yearly zips; EST, converted to
-UTC) for the given years and import them. Zips are kept in DATA_DIR/downloads/ and
-reused. Needs internet access; HistData's terms apply to the data (no redistribution).
-HistData has yearly files for past years only."""
+--source histdata (default): HistData.com's free one-minute bid bars (ASCII yearly
+zips; EST, converted to UTC) for --years. HistData has yearly files for past years only.
+--source dukascopy: Dukascopy's hour tick files (.bi5, bid and ask) from its public
+datafeed (DATAFEED/SYMBOL/YYYY/MM/DD/HHh_ticks.bi5, zero-based month) for every hour
+of [--start, --end), imported as ticks.
+Files are kept in DATA_DIR/downloads/ and reused, and imported all or nothing. Needs
+internet access; the sources' terms apply to the data (no redistribution).
+
+examples:
+  fxdelay data download --years 2016-2019
+  fxdelay data download --source dukascopy --symbol EURUSD --start 2019-02-04 --end 2019-02-06"""
 
 
 def _add_common(p: argparse.ArgumentParser) -> None:
@@ -174,21 +181,34 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     dl = sub.add_parser(
         "download",
-        help="fetch HistData.com yearly zips and import them",
+        help="fetch HistData.com yearly zips or Dukascopy tick files and import them",
         description=DOWNLOAD_HELP,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     _add_common(dl)
     dl.add_argument(
+        "--source",
+        default="histdata",
+        choices=["histdata", "dukascopy"],
+        help="histdata: yearly minute-bar zips; dukascopy: hour tick files (default: histdata)",
+    )
+    dl.add_argument(
         "--years",
         default="2016-2019",
-        help="years to fetch: 2019, 2016-2019 or 2016,2018 (default: 2016-2019)",
+        help="histdata: years to fetch, 2019, 2016-2019 or 2016,2018 (default: 2016-2019)",
+    )
+    dl.add_argument(
+        "--start", default=None, metavar="DATE", help="dukascopy: first UTC day (or hour) to fetch"
+    )
+    dl.add_argument(
+        "--end", default=None, metavar="DATE", help="dukascopy: UTC day (or hour) to stop before"
     )
     dl.add_argument(
         "--base-url",
         default=None,
         metavar="URL",
-        help="HistData site (default: https://www.histdata.com; for tests and mirrors)",
+        help="the source's site (default: https://www.histdata.com, or "
+        "https://datafeed.dukascopy.com/datafeed; for tests and mirrors)",
     )
     dl.add_argument("--timeout", type=float, default=60.0, metavar="S", help="seconds per request")
     dl.add_argument("--force", action="store_true", help="download again even if the zip is cached")
@@ -281,6 +301,23 @@ def _cmd_info(args: argparse.Namespace) -> int:
 def _cmd_download(args: argparse.Namespace) -> int:
     from fxdelay.data.download import HISTDATA_URL, download
 
+    if args.source == "dukascopy":
+        from fxdelay.common.errors import DownloadError
+        from fxdelay.data.dukascopy_download import DUKASCOPY_URL, download_dukascopy
+
+        if args.start is None or args.end is None:
+            raise DownloadError("--source dukascopy needs --start and --end, e.g. 2019-02-04")
+        report = download_dukascopy(
+            symbol=args.symbol,
+            start=args.start,
+            end=args.end,
+            data_dir=args.data_dir,
+            base_url=args.base_url or DUKASCOPY_URL,
+            timeout=args.timeout,
+            force=args.force,
+        )
+        print(report.summary() if not args.quiet else report.summary().splitlines()[0])
+        return 0
     report = download(
         symbol=args.symbol,
         years=args.years,
