@@ -116,9 +116,14 @@ def main() -> int:
     ap.add_argument("--out", default="reports/fill_models", help="output folder")
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1], help="policy seeds")
     ap.add_argument("--threads", type=int, default=1, help="XGBoost threads when training")
+    ap.add_argument(
+        "--state", default=None, help="the market state (default: RunConfig's; 'lags' = paper's)"
+    )
     a = ap.parse_args()
     t0 = time.perf_counter()
     base = RunConfig(seeds=tuple(a.seeds))
+    if a.state is not None:
+        base = dataclasses.replace(base, market=dataclasses.replace(base.market, state=a.state))
     base = dataclasses.replace(
         base,
         fqi=dataclasses.replace(base.fqi, xgb=dataclasses.replace(base.fqi.xgb, nthread=a.threads)),
