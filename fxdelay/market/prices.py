@@ -421,15 +421,20 @@ def tick_day_grid(bars, ticks: Ticks):
 
 
 def session_minutes(grid, ticks: Ticks, start_min: int, end_min: int, day=None) -> np.ndarray:
-    """Grid minutes inside the daily session ``[start_min, end_min)`` of the UTC days
-    that hold ticks (one ``day``, a date string, if given), with a real bar."""
+    """Grid minutes inside the daily session ``[start_min, end_min)`` (an overnight
+    session when ``start_min > end_min``) of the UTC days that hold ticks (one ``day``,
+    a date string, if given), with a real bar."""
     import pandas as pd
 
     t = grid.minute_ns
     tod = (t // _MIN_NS) % 1440
     days = t // 86_400_000_000_000
     tick_days = np.unique(ticks.times_ns // 86_400_000_000_000)
-    keep = (tod >= start_min) & (tod < end_min) & np.isin(days, tick_days) & grid.real
+    if start_min < end_min:
+        inside = (tod >= start_min) & (tod < end_min)
+    else:
+        inside = (tod >= start_min) | (tod < end_min)
+    keep = inside & np.isin(days, tick_days) & grid.real
     if day is not None:
         keep &= days == pd.Timestamp(day).value // 86_400_000_000_000
     return np.flatnonzero(keep)
