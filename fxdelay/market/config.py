@@ -81,6 +81,9 @@ class MarketConfig:
             )
         if not 0 <= self.min_session_coverage <= 1:
             raise ConfigError("min_session_coverage must lie in [0, 1]")
+        from fxdelay.market.prices import parse_price_model
+
+        parse_price_model(self.price_model)  # ConfigError for an unknown model
         if self.session_start_min == 24 * 60:
             raise ConfigError(f"session start {self.session_start} is the end of the day")
         if self.session_start_min == self.session_end_min:
