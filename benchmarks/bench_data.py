@@ -9,6 +9,7 @@ HistData year, load_bars one year <= 50 ms, ``fxdelay data info`` on the four ye
 
 from __future__ import annotations
 
+import resource
 import subprocess
 import sys
 import tempfile
@@ -85,8 +86,14 @@ def main() -> int:
         dt, info = timed(lambda: store_info(data_dir=d), repeat=5)
         print(f"store_info four years         {info.total:>9,} bars  {dt * 1000:7.1f} ms")
         cmd = [sys.executable, "-m", "fxdelay", "data", "info", "--data-dir", d]
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
         dt, _ = timed(lambda: subprocess.run(cmd, capture_output=True, check=True), repeat=3)
-        print(f"`fxdelay data info` four years (process)    {dt:6.3f} s  (target < 1)")
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        cpu = (after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime) / 3
+        print(
+            f"`fxdelay data info` four years (process)    {dt:6.3f} s  "
+            f"(CPU {cpu:.3f} s per run, mean of 3; target < 1)"
+        )
         if TICKS.is_dir() and "--no-ticks" not in sys.argv:
             from fxdelay.data import load_ticks
 

@@ -127,9 +127,7 @@ def main() -> int:
     base = dataclasses.replace(
         base,
         fqi=dataclasses.replace(base.fqi, xgb=dataclasses.replace(base.fqi.xgb, nthread=a.threads)),
-        dida=dataclasses.replace(
-            base.dida, boosted=dataclasses.replace(base.dida.boosted, nthread=a.threads)
-        ),
+        dida=base.dida.with_threads(a.threads),
     )
     cfg = base.market
     out = Path(a.out)
