@@ -59,6 +59,15 @@ def test_interrupted_sweep_resumes_only_unfinished_trials(tmp_path: Path) -> Non
     assert len(seen) == 5  # header + 4 trial lines
 
 
+def test_report_only_aggregates_what_finished(tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match="no finished trials"):
+        run_sweep(_sweep(), tmp_path, report_only=True)
+    run_sweep(_sweep(seeds=(1,)), tmp_path)
+    (tasks,) = run_sweep(_sweep(seeds=(0, 1)), tmp_path, report_only=True)
+    assert tasks.seeds == (1,) and tasks.methods["dida"].seeds == (1,)
+    assert not (tmp_path / "trials" / "LinearGaussian-d1" / "dida" / "seed0").exists()
+
+
 def test_runner_registry() -> None:
     assert make_runner("sequential").name == "sequential"
     assert make_runner("auto").name == ("ray" if ray_available() else "sequential")

@@ -66,6 +66,11 @@ def _runner_args(p: argparse.ArgumentParser, default: str) -> None:
         "--out",
         help="folder of this experiment (default <reports-dir>/control/<command>)",
     )
+    p.add_argument(
+        "--report-only",
+        action="store_true",
+        help="run nothing: aggregate the trials finished so far into the tables and figures",
+    )
 
 
 def _expert_args(p: argparse.ArgumentParser) -> None:
@@ -357,7 +362,7 @@ def _run(args: argparse.Namespace) -> int:
     )
     runner = make_runner(args.runner, address=args.address, num_cpus=args.num_cpus)
     root = Path(args.out) if args.out else reports / "control" / args.command
-    for r in run_sweep(cfg, root, runner=runner, log=_log):
+    for r in run_sweep(cfg, root, runner=runner, log=_log, report_only=args.report_only):
         print(_summary_line(r))
     return 0
 

@@ -31,7 +31,7 @@ from fxdelay.control.envs import TaskSpec, eval_seed, is_mujoco, make_delayed_en
 from fxdelay.control.experts import ExpertSpec, default_expert_spec, expert_scores, load_expert
 from fxdelay.control.noise import NOISE_NAMES
 from fxdelay.control.plots import plot_bars, plot_curves, plot_vs_delay
-from fxdelay.runners import Job, Runner, SequentialRunner
+from fxdelay.runners import Job, Runner, SequentialRunner, is_finished
 
 Log = Callable[[str], None]
 
@@ -518,12 +518,23 @@ def run_sweep(
     *,
     runner: Runner | None = None,
     log: Log = _quiet,
+    report_only: bool = False,
 ) -> list[TaskResult]:
-    """Run (or resume) every trial of ``config`` under ``root`` and write the aggregates."""
+    """Run (or resume) every trial of ``config`` under ``root`` and write the aggregates.
+
+    With ``report_only``, nothing runs: the trials finished so far are aggregated (a
+    sweep cut short by a deadline still yields its tables, over the seeds it reached).
+    """
     t0 = time.perf_counter()
     for task in config.tasks:  # a bad env id or delay fails here, before any trial starts
         make_delayed_env(task).close()
     jobs = config.jobs()
+    if report_only:
+        jobs = [j for j in jobs if is_finished(root / "trials" / j.name)]
+        done = {(j.config.task, j.config.seed) for j in jobs if j.config.method == "expert"}
+        jobs = [j for j in jobs if (j.config.task, j.config.seed) in done]
+        if not any(j.config.method != "expert" for j in jobs):
+            raise ConfigError(f"no finished trials of this sweep under {root / 'trials'}")
     runner = runner or SequentialRunner()
     log(f"{len(jobs)} trials on the {runner.name} runner -> {root}")
 
