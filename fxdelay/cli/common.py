@@ -13,6 +13,7 @@ from fxdelay.learning.dida import DIDAConfig
 from fxdelay.learning.fqi import FQIConfig, XGBParams
 from fxdelay.learning.imitators import imitator_names
 from fxdelay.market.config import STATES, MarketConfig
+from fxdelay.market.prices import PRICE_MODELS
 from fxdelay.pipeline import RunConfig
 
 D = RunConfig()
@@ -47,7 +48,8 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
     g.add_argument(
         "--session",
         default=f"{D.market.session_start}-{D.market.session_end}",
-        help="trading session in UTC, HH:MM-HH:MM (default 07:00-17:00)",
+        help="trading session in UTC, HH:MM-HH:MM (default 07:00-17:00); an end before the "
+        "start runs overnight (22:00-06:00), booked on the day it starts",
     )
     g.add_argument(
         "--invested", type=float, default=D.market.invested_usd, help="invested amount in USD"
@@ -55,8 +57,12 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
     g.add_argument(
         "--price-model",
         default=D.market.price_model,
-        choices=["linear"],
-        help="intra-bar price model",
+        metavar="MODEL",
+        help="where an order fills inside the minute bar: "
+        + "; ".join(f"{k} ({v.help})" for k, v in PRICE_MODELS.items())
+        + ". Stages always train under linear; another model replays the same policies on "
+        "the test year and the report adds what it changes against the line, with the real "
+        "ticks where the store has them (default linear)",
     )
     g.add_argument(
         "--state",
