@@ -4,6 +4,7 @@ rebuild, one sentence and exit 2."""
 
 from __future__ import annotations
 
+import dataclasses
 import shutil
 
 import numpy as np
@@ -191,3 +192,42 @@ def test_a_damaged_checkpoint_is_not_resumed_from(base, tmp_path, stop, bad, sta
     assert not any("resuming FQI after" in m or "resuming after" in m for m in said)
     pd.testing.assert_frame_equal(yr2.stats_table(), yr.stats_table())
     assert not ckpt.exists()
+
+
+def test_extra_trees_dida_resumes_identically(base, tmp_path):
+    """The paper's imitator refits a forest each iteration: a run stopped after iteration
+    2 resumes from the visit counts, the generator's state and the best forest so far,
+    and ends with the uninterrupted run's tables and selected forest."""
+    from fxdelay.learning.dida import DIDAConfig, predict_table
+    from fxdelay.learning.imitators import ExtraTreesParams
+
+    pipe, _, root = base
+    trees = DIDAConfig(
+        iterations=4,
+        imitator="extra-trees",
+        params=ExtraTreesParams(n_estimators=6, threads=1),
+    )
+    cfg = dataclasses.replace(TINY, dida=trees)
+    runs = {}
+    for name, stop in (("whole", None), ("stopped", "delay 10s: iteration 2/4")):
+        dest = tmp_path / name
+        shutil.copytree(
+            root / "models" / TINY.expert.folder_name(), dest / "models" / TINY.expert.folder_name()
+        )
+        said: list[str] = []
+        p = Pipeline(cfg, data_dir=pipe.data_dir, reports_root=dest, progress=said.append)
+        p._markets = pipe._markets
+        if stop:
+            p.say = _stop_at(stop, said)
+            with pytest.raises(_Stop):
+                p.dida(0)
+            p.say = said.append
+        runs[name] = p.dida(0)
+        assert bool(stop) == any("resuming after iteration 2" in m for m in said), said
+    a, b = runs["whole"], runs["stopped"]
+    assert a.selected == b.selected
+    for year in ("train", 2018, 2019):
+        assert (a.tables(year) == b.tables(year)).all()
+    # the kept forest itself: the same actions on a year it was not tabulated on
+    x = pipe.market(2017).agent_features()
+    assert (predict_table(a.model(), x, 1) == predict_table(b.model(), x, 1)).all()
