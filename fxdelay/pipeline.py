@@ -29,13 +29,12 @@ from fxdelay.learning.dida import DIDAConfig
 from fxdelay.learning.dida_run import (
     DIDARun,
     DIDARunConfig,
-    load_dida_run,
+    find_dida_runs,
     read_dida_run,
     train_dida_run,
 )
 from fxdelay.learning.expert import Expert, ExpertConfig, expert_dir, load_expert, train_expert
 from fxdelay.learning.fqi import FQIConfig
-from fxdelay.learning.imitators import imitator_names
 from fxdelay.market.config import MarketConfig
 from fxdelay.market.market import Market, build_market
 
@@ -274,23 +273,9 @@ class Pipeline:
         return yr
 
     def imitator_runs(self, seed: int, delay_s: float | None = None) -> dict[str, DIDARun]:
-        """The finished DIDA runs of ``seed`` for every registered imitator (each with
-        its default parameters, otherwise this configuration), trained or not: nothing
-        is trained here."""
-        base = self.config.dida_run(seed, delay_s)
-        out: dict[str, DIDARun] = {}
-        for name in imitator_names():
-            dida = base.dida
-            if name != dida.imitator:
-                threads = getattr(dida.params, "threads", 2)
-                dida = dataclasses.replace(dida, imitator=name, params=None).with_threads(threads)
-            try:
-                run = load_dida_run(dataclasses.replace(base, dida=dida), self.root)
-            except ModelError:
-                run = None
-            if run is not None:
-                out[name] = run
-        return out
+        """The finished DIDA runs of ``seed`` by imitator: the same expert, market, delay
+        and DIDA procedure, any imitator parameters (nothing is trained here)."""
+        return find_dida_runs(self.root, self.config.dida_run(seed, delay_s))
 
     def imitator_comparison(
         self, year: int, runs: dict[int, DIDARun]

@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from fxdelay.cli.main import main
-from fxdelay.common.errors import ConfigError
+from fxdelay.common.errors import ConfigError, ModelError
 from fxdelay.learning.dida import BoostedParams, DIDAConfig
 from fxdelay.learning.fqi import FQIConfig, XGBParams
 from fxdelay.market import MarketConfig
@@ -281,3 +281,40 @@ def test_analysis_notebook_runs(small_run):
         if c.cell_type == "code"
         for o in c.get("outputs", [])
     )
+
+
+def test_both_imitators_side_by_side_and_reloaded_tables(small_run, eurusd_store):
+    """An Extra Trees run beside the boosted one: the report shows both; a reloaded
+    run's kept model predicts exactly the tables it stored."""
+    import dataclasses
+
+    import numpy as np
+    import pandas as pd
+
+    from fxdelay.learning.imitators import FeatureBlock, imitator_class
+
+    first, _, _, _, root = small_run
+    cfg = dataclasses.replace(
+        SMALL, dida=DIDAConfig(iterations=3, imitator="extra-trees"), decompose=False
+    )
+    pipe = Pipeline(cfg, data_dir=eurusd_store, reports_root=root, progress=None)
+    yr = pipe.evaluate_year(2019)
+    assert yr.imitators is not None and set(yr.imitators) == {"extra-trees", "xgboost"}
+    out = write_year_report(pipe, yr, root / "2019-both", command="test")
+    table = pd.read_csv(out / "imitators.csv")
+    assert sorted(set(table["imitator"])) == ["extra-trees", "xgboost"]
+    assert len(table) == 2 * len(SMALL.seeds)
+    assert table["agreement_own_path"].between(0.5, 1.0).all()
+    html = (out / "report.html").read_text()
+    assert "Imitators side by side" in html and (out / "imitators_validation.png").is_file()
+    market = pipe.market(2019)
+    for name, runs in yr.imitators.items():
+        for run in runs.values():
+            again = pipe.imitator_runs(run.config.seed)[name]  # read back from disk
+            stored = again.action_table(2019)
+            fresh = again.model().table(FeatureBlock(market.agent_features(), 1))
+            assert np.array_equal(stored, fresh), name
+            if not imitator_class(name).saves_all_iterations:  # only the kept forest
+                other = 1 if again.selected != 1 else 2
+                with pytest.raises(ModelError):
+                    again.model(other)

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from fxdelay.backtest.engine import run_backtest
-from fxdelay.common.errors import ModelError
+from fxdelay.common.errors import ConfigError, ModelError
 from fxdelay.common.integrity import (
     DamagedFileError,
     check_file,
@@ -46,7 +46,7 @@ from fxdelay.learning.dida import (
     run_dida,
 )
 from fxdelay.learning.expert import Expert, ExpertConfig
-from fxdelay.learning.imitators import imitator_class, load_imitator
+from fxdelay.learning.imitators import imitator_class, load_imitator, params_from_json
 from fxdelay.market.market import Market
 
 
@@ -191,6 +191,39 @@ def load_dida_run(config: DIDARunConfig, root: Path) -> DIDARun | None:
     if not folder.exists():
         return None
     return read_dida_run(config, folder)
+
+
+def find_dida_runs(root: Path, config: DIDARunConfig) -> dict[str, DIDARun]:
+    """Finished runs under ``root`` of the same DIDA procedure as ``config`` (expert,
+    delay, seed, iterations, beta routine), one per imitator whatever its parameters
+    (the newest when several): what the report sets side by side."""
+    want = config.key()
+    found: dict[str, tuple[float, DIDARun]] = {}
+    for man_path in sorted(Path(root, "models").glob(f"dida-*/seed{config.seed}/manifest.json")):
+        try:
+            key = read_json(man_path)["key"]
+            d = key["dida"]
+            same = all(key.get(k) == want[k] for k in ("expert", "delay_s", "seed")) and all(
+                d.get(k) == want["dida"][k] for k in ("iterations", "beta", "beta_decay")
+            )
+            if not same:
+                continue
+            name = d["imitator"]
+            dida = DIDAConfig(
+                iterations=d["iterations"],
+                beta=d["beta"],
+                beta_decay=d["beta_decay"],
+                imitator=name,
+                params=params_from_json(name, d["params"]),
+            )
+            cfg = DIDARunConfig(config.expert, dida, config.delay_s, config.seed)
+            run = read_dida_run(cfg, man_path.parent)
+        except (ModelError, KeyError, TypeError, ValueError, ConfigError):
+            continue  # a damaged or foreign run is simply not shown
+        t = man_path.stat().st_mtime
+        if name not in found or t > found[name][0]:
+            found[name] = (t, run)
+    return {name: run for name, (_, run) in found.items()}
 
 
 _PROGRESS = "progress.json"
