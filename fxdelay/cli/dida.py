@@ -13,9 +13,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         "dida",
         help="train DIDA (imitation of the expert under the delay)",
         description="DIDA imitates each seed's expert from the delayed agent's augmented state "
-        "(bar-close features + previous actions), one model per iteration (boosted trees "
-        "continued across iterations by default, or the paper's Extra Trees with "
-        "--imitator extra-trees); every iteration is scored under the delay on the validation "
+        "(bar-close features + previous actions), one model per iteration (--imitator: Extra "
+        "Trees refitted each iteration as in the paper, or boosted trees continued across "
+        "iterations); every iteration is scored under the delay on the validation "
         "year and the best is kept.",
     )
     s = p.add_subparsers(dest="dida_command", metavar="ACTION", required=True)
