@@ -38,7 +38,9 @@ def test_search_checkpoints_resumes_and_summarises(eurusd_store, tmp_path):
     assert again == []  # a longer run of the same setting holds the shorter one
     summary = summarise(scores, (4,))
     assert len(summary) == 2
-    top = best_candidate(summary)
+    top = best_candidate(summary, min_seeds=1)
+    with pytest.raises(ConfigError):
+        best_candidate(summary)  # one seed is not enough to choose a default
     assert top["score"] == summary["score"].max()
     g = scores[scores["name"] == cands[0].name]
     assert summary.set_index("candidate").loc[
@@ -46,6 +48,17 @@ def test_search_checkpoints_resumes_and_summarises(eurusd_store, tmp_path):
     ] == (pytest.approx(g[g["iteration"] >= 2]["validation_return_pct"].mean()))
     out = plot_search(scores, summary, "search", tmp_path / "search.png")
     assert out.stat().st_size > 1000
+
+
+def test_candidates_differing_only_in_state_get_their_own_features(eurusd_store, tmp_path):
+    cands = [
+        Candidate(iterations=3, window=10),
+        Candidate(iterations=3, window=10, state="returns"),
+    ]
+    kw = dict(market=MARKET, fqi=FQI, train_years=(2016,), data_dir=eurusd_store)
+    scores = run_search(cands, [0], tmp_path, **kw)
+    by = scores.pivot_table(index="iteration", columns="state", values="validation_return_pct")
+    assert not (by["lags"] == by["returns"]).all()
 
 
 def test_grid_is_documented_and_refuses_bad_candidates():
