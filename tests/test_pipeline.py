@@ -154,7 +154,7 @@ def test_spread_table(small_run, eurusd_store):
     assert base["estimate"].iloc[0] == pytest.approx(yr.results["dida_seed0"].stats["Return [%]"])
     assert (t["ci_low"] <= t["estimate"]).all() and (t["estimate"] <= t["ci_high"]).all()
     assert spread_pivot(t).shape[0] == 2 * 3  # two spreads x (two seeds + mean)
-    assert "Where the edge disappears" in spread_verdict(t)
+    assert "Return of the seed-mean policy" in spread_verdict(t) and "interval" in spread_verdict(t)
     with pytest.raises(ConfigError, match="non-negative"):
         spread_sensitivity(SMALL, 2019, [0.1, -0.2], data_dir=eurusd_store, reports_root=root)
     # replay: the same actions at a higher cost can only earn less

@@ -393,22 +393,31 @@ def _cell(r: pd.Series) -> str:
 
 
 def spread_verdict(spreads: pd.DataFrame) -> str:
-    """Where the edge disappears: the smallest spread at which the seed-mean policy's
-    interval no longer lies above zero, for the expert, the naive expert and DIDA."""
-    mean = spreads[spreads["seed"] == "mean"]
+    """Where the edge disappears, for the seed-mean expert, naive expert and DIDA: the
+    return at each spread, and the smallest spread at which the 95 % interval no longer
+    lies above zero (one year of returns is noisy: that can be the smallest spread)."""
+    mean = spreads[spreads["seed"].astype(str) == "mean"]
     out = []
     for policy in ("expert", "naive", "dida"):
         g = mean[mean["policy"] == policy].sort_values("spread_pips")
         if g.empty:
             continue
+        path = ", ".join(f"{r.estimate:+.2f} at {r.spread_pips:g}" for r in g.itertuples())
         gone = g[g["ci_low"] <= 0]
-        if gone.empty:
-            out.append(f"{policy}: an edge above zero at every spread tested")
-        else:
-            out.append(
-                f"{policy}: no edge distinguishable from zero from {gone['spread_pips'].iloc[0]:g} pip"
-            )
-    return "Where the edge disappears (seed-mean interval reaches zero): " + "; ".join(out) + "."
+        neg = g[g["estimate"] <= 0]
+        text = f"{policy} {path} pip"
+        text += (
+            f" (below zero from {neg['spread_pips'].iloc[0]:g} pip"
+            if not neg.empty
+            else " (above zero at every spread"
+        )
+        text += (
+            f"; interval reaches zero from {gone['spread_pips'].iloc[0]:g} pip)"
+            if not gone.empty
+            else "; interval above zero at every spread)"
+        )
+        out.append(text)
+    return "Return of the seed-mean policy, % per year: " + "; ".join(out) + "."
 
 
 @dataclass
