@@ -23,8 +23,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from fxdelay.backtest.engine import rollout, step_rewards
-from fxdelay.backtest.fill_costs import day_returns_bp
+from fxdelay.backtest.fill_costs import block_returns_bp, day_returns_bp
 from fxdelay.backtest.uncertainty import BootstrapConfig, paired_bootstrap
 from fxdelay.common.manifest import write_manifest
 from fxdelay.data import load_bars, load_ticks
@@ -100,15 +99,6 @@ def error_table(bars, ticks: Ticks, cfg: MarketConfig, delay_s: float) -> pd.Dat
     return t
 
 
-def _blocks_bp(market, table, delay, sel, block_steps: int = 30) -> np.ndarray:
-    """Returns (bp) in blocks of ``block_steps`` minutes over the days ``sel``."""
-    table = np.asarray(table)
-    actions = rollout(table, market.config.n_pending)[0] if table.ndim == 3 else table
-    ret, cost = market.returns_and_costs(delay)
-    r = step_rewards(actions, ret, cost)[2][sel] * 1e4
-    return r.reshape(len(sel), -1, block_steps).sum(axis=2).ravel()
-
-
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data-dir", default=None, help="the store (default ./data)")
@@ -166,14 +156,17 @@ def main() -> int:
     boot = BootstrapConfig(block_days=1, n_resamples=4999)
     rows = []
     for name, (table, delay) in policies.items():
-        ref = _blocks_bp(lin, table, delay, sel)
+        ref = block_returns_bp(lin, table, delay, sel, 30)
         for model, mk in markets.items():
             if mk is None:  # each tick day under the calibration of the other day
                 blocks = np.concatenate(
-                    [_blocks_bp(cross[d], table, delay, sel[i : i + 1]) for i, d in enumerate(DAYS)]
+                    [
+                        block_returns_bp(cross[d], table, delay, sel[i : i + 1], 30)
+                        for i, d in enumerate(DAYS)
+                    ]
                 )
             else:
-                blocks = _blocks_bp(mk, table, delay, sel)
+                blocks = block_returns_bp(mk, table, delay, sel, 30)
             vs = paired_bootstrap(blocks, ref, boot, what=f"{model} - line")
             rows.append(
                 {

@@ -26,39 +26,6 @@ def day_returns_bp(market: Market, policy: np.ndarray, delay_s: float) -> np.nda
     return step_rewards(actions, ret, cost)[2].sum(axis=1) * 1e4
 
 
-def fill_model_pnl(
-    markets: Mapping[str, Market],
-    policies: Mapping[str, tuple[np.ndarray, float]],
-    days: Sequence[pd.Timestamp] | None = None,
-) -> pd.DataFrame:
-    """Return in bp over ``days`` (every day if None) of each policy (table, delay) on
-    each market (fill model), one row per (model, policy). All markets must share
-    their session days (same config but the price model, same year)."""
-    rows = []
-    for model, market in markets.items():
-        sel = (
-            np.arange(market.n_days)
-            if days is None
-            else market.days.get_indexer(pd.DatetimeIndex(days))
-        )
-        if (sel < 0).any():
-            raise ValueError(f"some of {list(days)} are not session days of the market")
-        for name, (table, delay) in policies.items():
-            bp = day_returns_bp(market, table, delay)[sel]
-            rows.append({"model": model, "policy": name, "return_bp": float(bp.sum())})
-    return pd.DataFrame(rows)
-
-
-def bridge_spread(pnl: pd.DataFrame, prefix: str = "bridge") -> pd.DataFrame:
-    """Collapse rows of ``bridge:SEED`` models into mean, sd, min and max per policy."""
-    is_b = pnl["model"].str.startswith(prefix)
-    b = pnl[is_b].groupby("policy")["return_bp"]
-    out = pd.DataFrame(
-        {"mean": b.mean(), "sd": b.std(ddof=1), "min": b.min(), "max": b.max(), "seeds": b.size()}
-    )
-    return out
-
-
 def block_returns_bp(
     market: Market, policy: np.ndarray, delay_s: float, days: np.ndarray, block_steps: int
 ) -> np.ndarray:

@@ -40,7 +40,9 @@ Formats recognised by extension or content (--format auto, the default):
                   (an ASK_candles_min_1.bi5 beside it gives the spread); hour and
                   day candles are skipped with a note
 HistData's .txt gap reports are skipped with a note. Files given of which none holds
-bars or ticks is an error (exit 2).
+bars or ticks is an error (exit 2). Into a store whose bars come from another feed,
+import the tick files alone (.../EURUSD/2019/01/04/*h_ticks.bi5): the feed's minute
+candles would conflict with the other feed's bars, naming both.
 Any other headered CSV: --format csv --tz ZONE, with columns found by name
 (time/datetime or date+time, open, high, low, close, ask_open..ask_close, spread)
 or mapped with --column FIELD=HEADER.

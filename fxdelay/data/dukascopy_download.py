@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import os
 import tempfile
-from collections.abc import Iterable
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
@@ -112,8 +111,3 @@ def download_dukascopy(
             with ThreadPoolExecutor(max(1, workers)) as pool:
                 list(pool.map(lambda r: _fetch(s, base, r, dest, timeout), todo))
     return import_files([dest / r for r in rels], symbol=sym, data_dir=data_dir)
-
-
-def cached(symbol: str, data_dir=None) -> Iterable[Path]:
-    """The cached hour files of ``symbol``."""
-    return sorted((_data_dir(data_dir) / "downloads" / "dukascopy" / symbol).rglob("*.bi5"))

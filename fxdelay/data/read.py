@@ -207,16 +207,3 @@ def load_ticks(
     ]
     table = pa.concat_tables(tables, promote_options="permissive") if len(tables) > 1 else tables[0]
     return _frame(table, want_cols, bool(filters))
-
-
-def categorical(col: pa.ChunkedArray) -> pd.Categorical:
-    """A dictionary column (chunks may have different dictionaries) as a pandas Categorical."""
-    if not isinstance(col.type, pa.DictionaryType):
-        return pd.Categorical(col.to_numpy(zero_copy_only=False).astype(str))
-    if col.num_chunks == 0:
-        return pd.Categorical([])
-    col = col.unify_dictionaries()
-    labels = col.chunk(0).dictionary.to_pylist()
-    codes = np.concatenate([c.indices.to_numpy(zero_copy_only=False) for c in col.chunks])
-    cat = pd.Categorical.from_codes(codes.astype(np.int32), categories=pd.Index(labels))
-    return cat.remove_unused_categories()
