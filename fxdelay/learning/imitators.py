@@ -1,16 +1,21 @@
 """DIDA's imitators behind one protocol, resolved by name in one registry.
 
 An imitator learns the expert's action from the delayed agent's augmented state
-(market features plus the pending actions). DIDA only needs four things from it:
+(market features plus the pending actions). DIDA needs only this from it:
 
 - ``fit(iteration, x, h, y, w)``: learn on the aggregated buffer (market features
   ``x``, history index ``h``, expert label ``y``, visit count ``w``), from scratch or
   continuing the previous iteration's model, as the imitator chooses;
 - ``table(block)``: its action for every minute and every history of a
   :class:`FeatureBlock` (one period's features), ``(D, N, 3**n)`` int8;
-- ``save(folder)`` / ``load(folder, params, seed, n_pending, iteration)``: what a later
-  command needs to predict a year the run did not tabulate;
-- ``name`` and ``params`` (a frozen dataclass, part of the run's configuration).
+- ``snapshot()``: the current iteration's model, unchanged by later fits;
+- ``save(folder, prefix)`` / ``load(folder, params, seed, n_pending, iteration, prefix)``
+  and ``files(prefix)``: what a later command (or a resumed run) needs;
+- ``name``, ``Params`` (a frozen dataclass, part of the run's configuration),
+  ``describe(params)``, and two facts a run stores by: ``continues`` (a fit builds on
+  the previous model, so a checkpoint must hold it) and ``saves_all_iterations`` (the
+  last model holds every iteration, as a booster's prefixes do; otherwise only the
+  selected iteration's model is kept).
 
 A new imitator is one class with those members and one line in :data:`IMITATORS`.
 Nothing outside this module tests an imitator's name.
