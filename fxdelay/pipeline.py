@@ -53,7 +53,9 @@ class RunConfig:
     train_years: tuple[int, ...] = (2016, 2017)
     validation_year: int = 2018
     seeds: tuple[int, ...] = (0, 1)
-    sweep_iterations: int = 5  # DIDA iterations for the extra delays of a latency sweep
+    # DIDA iterations for the extra delays of a latency sweep: the full count by default,
+    # so every point of the curve comes from the same procedure (issue 11)
+    sweep_iterations: int = 30
     # Decomposition (b): an imitator trained by the same DIDA procedure at 0 s, replayed
     # naively under the delay. One more full DIDA run per seed.
     decompose: bool = True

@@ -143,7 +143,8 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
         "--sweep-iterations",
         type=int,
         default=D.sweep_iterations,
-        help="DIDA iterations for the extra delays of --delays (default 5)",
+        help=f"DIDA iterations for the extra delays of --delays (default {D.sweep_iterations}, "
+        "the full count; fewer for a quick look)",
     )
     g.add_argument(
         "--no-decompose",
