@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import threading
 from functools import partial
-from http.server import SimpleHTTPRequestHandler, ThreadingHTTPServer
+from http.server import SimpleHTTPRequestHandler
 from pathlib import Path
 
 import pytest
 from conftest import TICK_COUNT
-from test_data_download import closed_port
+from test_data_download import closed_port, serving
 
 from fxdelay.cli.main import main
 from fxdelay.common.errors import DownloadError
@@ -34,12 +33,8 @@ def feed(eurusd_ticks: Path, tmp_path: Path):
     root.mkdir(parents=True)
     (root / "EURUSD").symlink_to(eurusd_ticks / "EURUSD")  # the real .bi5 files, their layout
     _Quiet.log = []
-    srv = ThreadingHTTPServer(("127.0.0.1", 0), partial(_Quiet, directory=str(root.parent)))
-    t = threading.Thread(target=srv.serve_forever, daemon=True)
-    t.start()
-    yield f"http://127.0.0.1:{srv.server_address[1]}/datafeed", srv
-    srv.shutdown()
-    srv.server_close()
+    with serving(partial(_Quiet, directory=str(root.parent))) as srv:
+        yield f"http://127.0.0.1:{srv.server_address[1]}/datafeed", srv
 
 
 def test_hour_paths_use_zero_based_months() -> None:

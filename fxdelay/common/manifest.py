@@ -88,6 +88,23 @@ def write_json_atomic(path: Path, payload: Any) -> None:
         raise
 
 
+def write_bytes_atomic(path: Path, body: bytes, suffix: str = ".part") -> Path:
+    """Write ``body`` to ``path`` via a temporary file and rename, creating the folder:
+    a downloaded file in the cache is always whole, so a killed download never
+    leaves a truncated file that a later run would reuse. Unlike
+    :func:`write_json_atomic` it keeps mkstemp's mode, as the downloaders always did."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=suffix)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(body)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
 def write_manifest(folder: Path, *, kind: str, config: Any, **extra: Any) -> Path:
     """Write ``manifest.json`` into ``folder``: kind, config, its hash, versions, time, extras,
     and every other file of the folder with its size and SHA-256

@@ -18,11 +18,11 @@ from __future__ import annotations
 import html
 import os
 import re
-import tempfile
 from collections.abc import Iterable
 from pathlib import Path
 
 from fxdelay.common.errors import DownloadError
+from fxdelay.common.manifest import write_bytes_atomic
 from fxdelay.common.paths import data_dir as _data_dir
 from fxdelay.data.importer import ImportReport, import_files
 from fxdelay.data.layout import normalize_symbol as _symbol
@@ -125,17 +125,7 @@ def fetch_histdata_year(
             f"{host} answered the download of {pair} {year} with {len(body)} bytes that are not "
             "a zip (the form protocol may have changed)"
         )
-    dest.mkdir(parents=True, exist_ok=True)
-    out = dest / f"HISTDATA_COM_ASCII_{pair.upper()}_M1{year}.zip"
-    fd, tmp = tempfile.mkstemp(dir=dest, prefix=f".{out.name}.", suffix=".part")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(body)
-        os.replace(tmp, out)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return out
+    return write_bytes_atomic(dest / f"HISTDATA_COM_ASCII_{pair.upper()}_M1{year}.zip", body)
 
 
 def download(

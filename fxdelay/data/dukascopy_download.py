@@ -16,13 +16,13 @@ Then everything is imported in one all-or-nothing import.
 from __future__ import annotations
 
 import os
-import tempfile
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import pandas as pd
 
 from fxdelay.common.errors import DownloadError
+from fxdelay.common.manifest import write_bytes_atomic
 from fxdelay.common.paths import data_dir as _data_dir
 from fxdelay.data.importer import ImportReport, import_files
 from fxdelay.data.layout import normalize_symbol
@@ -74,16 +74,7 @@ def _fetch(session, base: str, rel: str, dest: Path, timeout: float) -> Path:
         raise DownloadError(f"{host} did not answer within {timeout:g} s for {rel}") from exc
     except requests.RequestException as exc:
         raise DownloadError(f"downloading {url} failed ({exc})") from exc
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=".part")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(body)
-        os.replace(tmp, out)  # a file in the cache is always whole
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return out
+    return write_bytes_atomic(out, body)  # a file in the cache is always whole
 
 
 def download_dukascopy(

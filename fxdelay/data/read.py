@@ -116,6 +116,27 @@ def _select(
     return wanted, filters
 
 
+def _read_years(
+    sym: str,
+    years: list[int],
+    data_dir: str | os.PathLike[str] | None,
+    dataset: str,
+    columns: list[str],
+    filters: list,
+) -> pa.Table:
+    """The ``time`` and ``columns`` of each year file of ``dataset``, row groups pruned
+    by ``filters``, as one table (one year is returned as read, without a copy)."""
+    tables = [
+        read_partition(
+            partition_path(sym, y, data_dir, dataset),
+            columns=["time", *columns],
+            filters=filters or None,
+        )
+        for y in years
+    ]
+    return pa.concat_tables(tables, promote_options="permissive") if len(tables) > 1 else tables[0]
+
+
 def _frame(table: pa.Table, columns: list[str], filtered: bool) -> pd.DataFrame:
     """Arrow's own conversion (a dictionary column becomes a Categorical without
     unifying chunk by chunk in Python: 4 ms for a year instead of 25). A whole year
@@ -159,13 +180,7 @@ def load_bars(
     have = available_years(sym, data_dir)
     wanted, filters = _select("bars", sym, have, years, start, end, store_root(data_dir))
     want_cols = [c for c in COLUMNS if columns is None or c in columns]
-    tables = [
-        read_partition(
-            partition_path(sym, y, data_dir), columns=["time", *want_cols], filters=filters or None
-        )
-        for y in wanted
-    ]
-    table = pa.concat_tables(tables, promote_options="permissive") if len(tables) > 1 else tables[0]
+    table = _read_years(sym, wanted, data_dir, "bars", want_cols, filters)
     if columns is None:
         spread = table["spread"]
         has_spread = (
@@ -197,13 +212,5 @@ def load_ticks(
         )
     have = available_years(sym, data_dir, dataset="ticks")
     wanted, filters = _select("ticks", sym, have, years, start, end, store_root(data_dir))
-    tables = [
-        read_partition(
-            partition_path(sym, y, data_dir, "ticks"),
-            columns=["time", *want_cols],
-            filters=filters or None,
-        )
-        for y in wanted
-    ]
-    table = pa.concat_tables(tables, promote_options="permissive") if len(tables) > 1 else tables[0]
+    table = _read_years(sym, wanted, data_dir, "ticks", want_cols, filters)
     return _frame(table, want_cols, bool(filters))
