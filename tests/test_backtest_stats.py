@@ -23,7 +23,7 @@ import statistics
 import numpy as np
 import pandas as pd
 import pytest
-from market_helpers import bars_frame
+from market_helpers import bars_frame, constant_market
 
 from fxdelay.backtest import run_backtest
 from fxdelay.market import MarketConfig, build_market
@@ -201,3 +201,15 @@ def test_trades_win_rate_holding_and_exposure(result) -> None:
     assert s["Exposure Time [%]"] == pytest.approx(100 * 12 / 16)
     assert s["Long Time [%]"] == pytest.approx(100 * 7 / 16)
     assert s["Short Time [%]"] == pytest.approx(100 * 5 / 16)
+
+
+def test_drawdown_from_the_first_minute_counts_from_the_session_start() -> None:
+    # Long from the 07:00 decision only, on a flat price: the entry's half spread puts the
+    # account under water from the first fill (07:00:10) to the end of the period (the
+    # 07:05:10 fill, the session being 07:00-07:05): five minutes, never recovered.
+    m = constant_market()
+    r = run_backtest(m, np.array([[1, 0, 0, 0, 0]], dtype=np.int8))
+    assert r.stats["Max. Drawdown Duration"] == str(pd.Timedelta(minutes=5))
+    # entering at 07:02 instead is under water from 07:02:10 to 07:05:10: three minutes
+    r = run_backtest(m, np.array([[0, 0, 1, 0, 0]], dtype=np.int8))
+    assert r.stats["Max. Drawdown Duration"] == str(pd.Timedelta(minutes=3))

@@ -10,6 +10,8 @@ import pandas as pd
 if TYPE_CHECKING:
     from fxdelay.market.market import Market
 
+_MINUTE_NS = 60_000_000_000  # one decision step
+
 
 def extract_trades(
     actions: np.ndarray,
@@ -73,7 +75,14 @@ def extract_trades(
 
 def _max_drawdown(equity: np.ndarray, times: pd.DatetimeIndex) -> tuple[float, pd.Timedelta]:
     """Largest fall from a peak (in % points of the invested amount) and the longest time
-    spent below a previous peak."""
+    spent below a previous peak.
+
+    ``equity[j]`` is the equity after step ``j``, labelled with the step's decision time
+    ``times[j]`` (its reward is known one minute later, at the next fill). The starting
+    equity, 0, is labelled one step before ``times[0]``, so that a drawdown from the very
+    first step lasts from the start (e.g. 07:00:10 to a recovery at 07:03:10 is three
+    minutes, not two). A drawdown not recovered runs to the last step.
+    """
     if len(equity) == 0:
         return 0.0, pd.Timedelta(0)
     eq = np.concatenate([[0.0], equity])
@@ -82,7 +91,7 @@ def _max_drawdown(equity: np.ndarray, times: pd.DatetimeIndex) -> tuple[float, p
     under = eq < peak - 1e-12
     longest = pd.Timedelta(0)
     if under.any():
-        t = np.concatenate([[times[0].value], times.asi8])
+        t = np.concatenate([[times[0].value - _MINUTE_NS], times.asi8])
         # runs of consecutive 'under' steps
         edges = np.diff(np.concatenate([[0], under.astype(np.int8), [0]]))
         starts = np.flatnonzero(edges == 1)
@@ -97,7 +106,23 @@ def compute_stats(
     frame: pd.DataFrame, daily: pd.Series, trades: pd.DataFrame, market: Market
 ) -> pd.Series:
     """Return, risk and trading statistics. Returns are in % of the invested amount and
-    simple (the notional is fixed, so P&L adds up rather than compounds)."""
+    simple (the notional is fixed, so P&L adds up rather than compounds).
+
+    Conventions (tests/test_backtest_stats.py works them out by hand):
+
+    - annualised with ``per_year`` = session days per calendar year of the period
+      (``days * 365.25 / calendar days from the first to the last``, ~260 for a full
+      year of weekdays): return = mean daily return x ``per_year``; Sharpe = mean / sample
+      std (n - 1) of the daily returns x sqrt(``per_year``), no risk-free rate; Sortino =
+      mean / downside deviation ``sqrt(mean(min(r, 0)^2))`` over all days (target 0);
+    - drawdown on the equity curve step by step, from a starting equity of 0; its
+      duration is wall-clock time (nights and weekends count), see :func:`_max_drawdown`;
+    - a trade is a run of a constant non-flat position (a flip ends one and starts
+      another, the session end closes it); win rate = share of trades whose P&L after
+      their half spreads is > 0; holding = exit decision - entry decision, in minutes;
+    - exposure (long, short) time = share of decision steps holding a position;
+    - turnover counts every unit of position change, the forced closes included.
+    """
     days = market.days
     span_days = (days[-1] - days[0]).days + 1 if len(days) else 1
     per_year = len(days) * 365.25 / max(span_days, 1)
