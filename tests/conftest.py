@@ -29,9 +29,19 @@ import pytest
 # ``series_paths(raw)`` lists the inputs of the series import (the EMM prepared folder,
 # the FFML yearly zips and the HistData monthly files), the same as the documented
 # `fxdelay data import` command.
+#
+# Two environment variables serve runs from another folder (mutation testing runs the
+# tests from a copy of the tree under ./mutants, where ../shared is not beside it):
+#   FXDELAY_SHARED       the shared folder, instead of the one beside the repository;
+#   FXDELAY_TEST_STORE   a store already holding this import (the mutation script
+#                        imports it once), used read-only instead of importing per session.
 # =====================================================================================
 
-SHARED = Path(__file__).resolve().parents[1].parent / "shared"
+SHARED = (
+    Path(os.environ["FXDELAY_SHARED"])
+    if os.environ.get("FXDELAY_SHARED")
+    else Path(__file__).resolve().parents[1].parent / "shared"
+)
 EURUSD_RAW = SHARED / "data" / "eurusd" / "raw"
 EURUSD_TICKS = SHARED / "data" / "eurusd" / "ticks" / "dukascopy"
 TICK_COUNT = 266_219  # ticks in EURUSD_TICKS (its SOURCES.md)
@@ -76,6 +86,13 @@ def eurusd_raw() -> Path:
 def eurusd_store(eurusd_raw: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     from fxdelay.data import import_files
 
+    prebuilt = os.environ.get("FXDELAY_TEST_STORE")
+    if prebuilt:
+        from fxdelay.data import available_years
+
+        if available_years("EURUSD", data_dir=prebuilt) != sorted(EURUSD_YEAR_BARS):
+            pytest.fail(f"FXDELAY_TEST_STORE={prebuilt} does not hold the EURUSD 2016-2019 import")
+        return Path(prebuilt)
     data_dir = tmp_path_factory.mktemp("eurusd_store")
     import_files(series_paths(eurusd_raw), symbol="EURUSD", data_dir=data_dir)
     return data_dir

@@ -34,7 +34,7 @@ reacher-expert)  # the zoo has no Reacher agent: SAC, undelayed, 25k steps
     exec nice -n 19 "$PY" -m fxdelay control expert train --env Reacher-v5 --steps 25000 \
         --seed 0 >>"reports/scale/logs/$what.log" 2>&1 ;;
 mujoco-asac)
-    args=(--envs "${ENV:-HalfCheetah-v5}" --methods a-sac --seeds 0 --baseline-steps "${STEPS:-30000}"
+    args=(--envs "${ENV:-HalfCheetah-v5}" --methods a-sac --seeds ${SEEDS:-0} --baseline-steps "${STEPS:-30000}"
           --baseline-eval-every 5000 --baseline-checkpoint-every 5000) ;;
 *) echo "unknown run $what" >&2; exit 2 ;;
 esac
