@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 
+import gymnasium as gym
 import numpy as np
 import pytest
 import torch
@@ -11,8 +12,8 @@ from control_fixtures import experts_available
 
 from fxdelay.common.errors import ConfigError
 from fxdelay.control.dida import DIDA, DIDAConfig, RingBuffer
-from fxdelay.control.envs import TaskSpec
-from fxdelay.control.experts import ExpertSpec, load_expert
+from fxdelay.control.envs import TaskSpec, eval_seed
+from fxdelay.control.experts import ExpertSpec, expert_scores, load_expert
 
 
 @pytest.fixture(autouse=True)
@@ -74,37 +75,100 @@ def test_dida_with_discrete_actions_learns_the_expert() -> None:
     assert res.best_score > 100
 
 
+def _hand_expert(obs: np.ndarray) -> np.ndarray:
+    """A fixed, nonlinear function of the true Pendulum state (cos, sin, velocity)."""
+    return (2.0 * np.tanh(-(0.5 * obs[:, 1] + 0.2 * obs[:, 2])))[:, None].astype(np.float32)
+
+
+class HandExpert:
+    def predict_batch(self, obs: np.ndarray) -> np.ndarray:
+        return _hand_expert(obs)
+
+
+def _replay_by_hand(reset_seed: int, steps: int, act, delay: int = 3):
+    """One training episode stepped on a plain Gymnasium Pendulum, with the history kept
+    by hand: the paper's reset (``delay - 1`` random actions from the action space seeded
+    with the reset seed; the oldest pending slot a zero action applied to s_0), then
+    ``act(augmented state, label)`` each step. Returns the augmented states and the
+    expert's labels on the true states, step by step."""
+    env = gym.make("Pendulum-v1")
+    s, _ = env.reset(seed=reset_seed)
+    env.action_space.seed(reset_seed)
+    states, actions = [s], [np.zeros(1, np.float32)]
+    for _ in range(delay - 1):
+        a = env.action_space.sample()
+        actions.append(a)
+        states.append(env.step(a)[0])
+    aug, labels = [], []
+    for _ in range(steps):
+        # the delayed agent sees the state `delay` steps back (s_0 before the start) and
+        # the `delay` actions taken since
+        seen = states[-1 - delay] if len(states) > delay else states[0]
+        x = np.concatenate([seen, *actions[-delay:]]).astype(np.float32)
+        label = _hand_expert(states[-1][None])[0]
+        a = np.clip(act(x, label), -2.0, 2.0).astype(np.float32)
+        aug.append(x)
+        labels.append(label)
+        actions.append(a)
+        states.append(env.step(a)[0])
+    env.close()
+    return np.array(aug), np.array(labels)
+
+
 def test_collect_labels_with_the_true_state() -> None:
-    """Every label is the expert's action on the *undelayed* state of the same step."""
-
-    class Recorder:
-        def __init__(self) -> None:
-            self.seen: list[np.ndarray] = []
-
-        def predict_batch(self, obs: np.ndarray) -> np.ndarray:
-            self.seen.append(obs.copy())
-            return np.clip(-obs[:, :1] * 0.1, -2, 2)  # a function of the true state
-
-    rec = Recorder()
+    """Every label is the expert's action on the *undelayed* state of the same step, checked
+    against plain Gymnasium Pendulums stepped by hand with the same resets and actions, both
+    when the expert samples (β = 1) and when the imitator does (β = 0)."""
+    n_envs, rounds = 4, 10
     algo = DIDA(
         TaskSpec("Pendulum-v1", delay=3),
-        rec,
-        DIDAConfig(iterations=1, steps_per_iter=40, n_envs=4),
+        HandExpert(),
+        DIDAConfig(iterations=1, steps_per_iter=n_envs * rounds, n_envs=n_envs),
     )
-    algo.collect(beta=1.0)
-    true = np.concatenate(rec.seen)[:40]
-    assert np.allclose(algo.buffer.labels[:40, 0], np.clip(-true[:, 0] * 0.1, -2, 2), atol=1e-6)
-    # the augmented state holds a *delayed* state, not the labelled one
-    assert not np.allclose(algo.buffer.obs[4:40, :3], true[4:40])
+    algo.collect(beta=1.0)  # rows 0..39: round r, env i at row 4 r + i
+    algo.collect(beta=0.0)  # rows 40..79: the (untrained) imitator acts
+    imitator = algo.policy.predict_batch
+    for i in range(n_envs):
+        seed = 1_000_000 + i  # train_seed(0, 0, i): run 0, iteration 0, i-th reset
+        for block, act in (
+            (0, lambda x, label: label),
+            (1, lambda x, label: imitator(x[None])[0]),
+        ):
+            aug, labels = _replay_by_hand(seed, rounds, act)
+            rows = block * n_envs * rounds + i + n_envs * np.arange(rounds)
+            np.testing.assert_allclose(algo.buffer.labels[rows], labels, atol=1e-5)
+            np.testing.assert_allclose(algo.buffer.obs[rows], aug, atol=1e-5)
+            # the labels really depend on which state: on the delayed one they differ
+            assert np.abs(_hand_expert(aug[3:, :3]) - labels[3:]).max() > 0.05
+    # the imitator's actions are not the labels (so β = 0 did not sample the expert)
+    assert np.abs(imitator(algo.buffer.obs[40:80]) - algo.buffer.labels[40:80]).max() > 0.1
 
 
-@pytest.mark.experiment
-def test_dida_pendulum_reaches_the_expert() -> None:
-    experts_available()
-    expert = load_expert("Pendulum-v1", ExpertSpec())
-    cfg = DIDAConfig.for_task("Pendulum-v1", iterations=10, steps_per_iter=5_000)
-    res = DIDA(TaskSpec("Pendulum-v1", delay=5), expert, cfg).learn()
-    assert res.best_score > -300
+def test_dida_pendulum_far_above_the_naive_expert() -> None:
+    """DIDA with the zoo SAC expert at a 5-step delay, trimmed to 8 iterations of 5,000
+    steps (40k env steps; the paper runs 245 x 10k), gets most of the way from the naive
+    expert (acting on the delayed state, about -680) to the undelayed expert (about -130),
+    on the same 10 test episodes.
+
+    Measured on seeds 0-6 (normalised (dida - naive) / (expert - naive) after 8 iterations):
+    0.95, 0.88, 0.93, 0.97, 0.90, 0.96, 0.97 (the final scores -153..-213 spread by ~20,
+    against a DIDA - naive gap of ~500); after 7 iterations one seed was still at 0.70,
+    after 10 all were 0.90-0.97 (a previous 250k-step run reached 0.97). The bound 0.75
+    leaves room for platform noise. Planted errors score at or below 0 here: labels on the
+    delayed state -696 (-0.03), an imitator blind to the pending actions -740 (-0.11),
+    behaviour cloning (β = 1 throughout) -826 (-0.27); seed 0 unchanged: -153 (0.95).
+    Takes 6-15 s on the 2-core box (torch threads 1).
+    """
+    root = experts_available()
+    expert = load_expert("Pendulum-v1", ExpertSpec(), experts_root=root)
+    task = TaskSpec("Pendulum-v1", delay=5)
+    cfg = DIDAConfig.for_task("Pendulum-v1", iterations=8, steps_per_iter=5_000, eval_every=8)
+    res = DIDA(task, expert, cfg, seed=0).learn()
+    ref = expert_scores(task, expert, n_episodes=cfg.eval_episodes, seed=eval_seed(0))
+    naive, undelayed = np.mean(ref["naive"]), np.mean(ref["undelayed"])
+    assert undelayed - naive > 400  # the delay costs the expert dearly (SOURCES.md: ~550)
+    normalised = (res.final_score - naive) / (undelayed - naive)
+    assert normalised > 0.75, (res.final_score, naive, undelayed)
 
 
 def test_eval_every_scores_only_due_iterations_and_the_last() -> None:
