@@ -4,12 +4,14 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import gymnasium as gym
 import numpy as np
 import pytest
 import torch
 from control_fixtures import experts_available
 
 from fxdelay.common.errors import ModelError
+from fxdelay.common.manifest import read_json
 from fxdelay.control.envs import TaskSpec, make_base_env
 from fxdelay.control.experts import (
     ExpertSpec,
@@ -79,6 +81,9 @@ def test_pendulum_expert_scores_and_naive_gap() -> None:
 
 
 def test_train_expert_writes_model_and_scores(tmp_path: Path) -> None:
+    """The measured return saved with a trained expert is its mean undelayed return on the
+    test seeds 10,000 and 10,001, recomputed here by a plain Gymnasium loop with the
+    model read back from disk, acting through SB3's own ``predict``."""
     trained = train_expert(
         ExpertTrainConfig("Pendulum-v1", steps=200, learning_starts=100, eval_episodes=2),
         reports_root=tmp_path,
@@ -87,4 +92,20 @@ def test_train_expert_writes_model_and_scores(tmp_path: Path) -> None:
     assert (folder / "model.zip").exists() and (folder / "manifest.json").exists()
     expert = load_expert("Pendulum-v1", ExpertSpec("trained", seed=0), reports_root=tmp_path)
     assert expert.training_steps == 200
-    assert expert.measured_return == pytest.approx(trained.measured_return)
+    returns = []
+    for seed in (10_000, 10_001):  # eval_seed(0) + i: the held-out test resets
+        env = gym.make("Pendulum-v1")  # no delay, 200 steps
+        obs, _ = env.reset(seed=seed)
+        total, done = 0.0, False
+        while not done:
+            action = expert.model.predict(obs, deterministic=True)[0]  # SB3's own path
+            obs, r, term, trunc, _ = env.step(action)
+            total += float(r)
+            done = term or trunc
+        returns.append(total)
+    # to 1e-6: the library acts on both episodes in one batch; the returns differ at 1e-8
+    assert read_json(folder / "expert.json")["returns"] == pytest.approx(returns, rel=1e-6)
+    assert expert.measured_return == pytest.approx(sum(returns) / 2, rel=1e-6)
+    assert trained.measured_return == pytest.approx(sum(returns) / 2, rel=1e-6)
+    # an expert this short-trained is far from the zoo's ~-150, but a real Pendulum score
+    assert -2_000 < expert.measured_return < 0
