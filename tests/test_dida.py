@@ -104,27 +104,174 @@ def test_dida_learns_the_bayes_optimal_delayed_policy(imitator):
     assert acc < 0.97  # the delay hides something: no imitator can be perfect here
 
 
+def plain_path(table: np.ndarray) -> list[tuple[int, int, int]]:
+    """The (day, minute, history) cells a one-pending-action table visits, by a plain loop:
+    each day starts flat (history 1 = previous action 0), history = previous action + 1."""
+    cells = []
+    for d in range(table.shape[0]):
+        h = 1
+        for j in range(table.shape[1]):
+            cells.append((d, j, h))
+            h = int(table[d, j, h]) + 1
+    return cells
+
+
 def test_buffer_keeps_each_minute_and_history_once_with_visit_counts():
     feats, labels, _ = synthetic(20, 50, seed=2)
     cfg = DIDAConfig(iterations=4, imitator="extra-trees", params=SMALL_TREES)
-    its = run_dida(feats, labels, cfg, n_pending=1, seed=0)
+    kept: list[np.ndarray] = []
+    states: list[np.ndarray] = []
+    its = run_dida(
+        feats,
+        labels,
+        cfg,
+        n_pending=1,
+        seed=0,
+        keep_tables=kept,
+        on_state=lambda s: states.append(s.weights.copy()),
+    )
     assert [it.weight for it in its] == [1000, 2000, 3000, 4000]
-    assert its[0].rows == 1000  # the expert's own trajectory: one row per minute
-    assert all(a.rows <= b.rows <= 3000 for a, b in zip(its, its[1:], strict=False))
     assert [it.beta for it in its] == [1.0, 0.0, 0.0, 0.0]
+    # the oracle: iteration 1 visits the expert's path, iteration i > 1 the path of
+    # iteration i - 1's imitator; the buffer counts every visit of every cell
+    counts = np.zeros(labels.shape, dtype=np.int64)
+    for i, it in enumerate(its):
+        for cell in plain_path(labels if i == 0 else kept[i - 1]):
+            counts[cell] += 1
+        np.testing.assert_array_equal(states[i], counts)
+        assert it.rows == int((counts > 0).sum())
+    assert its[0].rows == 1000  # the expert's own trajectory: one row per minute
+    # the imitators leave the expert's path, so the buffer grows every iteration
+    assert all(a.rows < b.rows <= 3000 for a, b in zip(its, its[1:], strict=False))
 
 
 def test_first_iteration_follows_the_expert():
-    feats, labels, _ = synthetic(10, 30, seed=3)
+    """Iteration 1 learns on the expert's own trajectory, once per minute; a fully grown
+    imitator on discrete features and a noiseless rule of (features, previous action)
+    then reproduces the rule wherever the buffer showed it that (features, history)."""
+    rng = np.random.default_rng(3)
+    x = rng.integers(0, 4, (10, 30, 2)).astype(np.float32)
+
+    def rule(pos):  # long on x0 = 3, short on x0 = 0, else hold; flat when x1 = 2
+        return np.where(
+            x[..., 1] == 2, 0, np.where(x[..., 0] == 3, 1, np.where(x[..., 0] == 0, -1, pos))
+        )
+
+    labels = np.stack([rule(p) for p in (-1, 0, 1)], axis=-1).astype(np.int8)
+    exact = ExtraTreesParams(
+        n_estimators=3, min_samples_split=2, max_features=1.0, max_samples=None, threads=1
+    )
     kept: list[np.ndarray] = []
-    run_dida(
-        feats,
+    states = []
+    its = run_dida(
+        x,
         labels,
-        DIDAConfig(iterations=1, imitator="extra-trees", params=SMALL_TREES),
+        DIDAConfig(iterations=1, imitator="extra-trees", params=exact),
         1,
         keep_tables=kept,
+        on_state=lambda s: states.append(s.weights.copy()),
     )
-    assert kept[0].shape == labels.shape
+    path = plain_path(labels)
+    want = np.zeros(labels.shape, dtype=np.int64)
+    for cell in path:
+        want[cell] = 1
+    np.testing.assert_array_equal(states[0], want)  # exactly the expert's cells, once each
+    assert its[0].rows == its[0].weight == 300
+    table = kept[0]
+    seen = {(tuple(x[d, j]), h) for d, j, h in path}
+    checked = 0
+    for d in range(10):
+        for j in range(30):
+            for h in range(3):
+                if (tuple(x[d, j]), h) in seen:
+                    assert table[d, j, h] == labels[d, j, h], (d, j, h)
+                    checked += 1
+                elif h not in {c[2] for c in path}:
+                    assert table[d, j, h] == h - 1  # never visited: hold the position
+    assert table[tuple(np.array(path).T)].tolist() == labels[tuple(np.array(path).T)].tolist()
+    assert checked > 300  # the rule is recovered beyond the visited cells
+
+
+# -- a hand-worked DIDA run with a scripted imitator -------------------------------------
+
+
+@dataclasses.dataclass(frozen=True)
+class ScriptedParams:
+    tables: tuple = ()  # the table each iteration's imitator returns, (D, N, 3) each
+
+
+class ScriptedImitator:
+    """An imitator whose iteration-i table is given in advance, and which records the
+    buffer each fit receives: the data DIDA gathers can then be worked by hand."""
+
+    name = "scripted"
+    Params = ScriptedParams
+    saves_all_iterations = False
+    continues = False
+    fits: list = []
+
+    def __init__(self, params, seed, n_pending):
+        self.params, self.seed, self.n_pending = params, seed, n_pending
+        self.iteration = 0
+
+    @staticmethod
+    def describe(params):
+        return "scripted"
+
+    def fit(self, iteration, x, h, y, w):
+        ScriptedImitator.fits.append((iteration, x.copy(), h.copy(), y.copy(), w.copy()))
+        self.iteration = iteration
+
+    def table(self, block):
+        return np.asarray(self.params.tables[self.iteration - 1], dtype=np.int8)
+
+    def snapshot(self):
+        out = ScriptedImitator(self.params, self.seed, self.n_pending)
+        out.iteration = self.iteration
+        return out
+
+
+# one day, five minutes; labels[j, h] with h = previous action + 1 (short, flat, long)
+HAND_LABELS = np.array([[[-1, 1, 1], [-1, 1, 1], [0, 0, 1], [-1, -1, 0], [-1, 0, 0]]], np.int8)
+ALWAYS_SHORT = np.full((1, 5, 3), -1, np.int8)
+FLAT_BUT_LONG_AT_2 = np.zeros((1, 5, 3), np.int8)
+FLAT_BUT_LONG_AT_2[0, 2, :] = 1
+
+
+def test_dida_gathers_its_data_on_the_imitators_path(monkeypatch):
+    """Worked by hand. The expert (HAND_LABELS) from flat: j0 h1 -> +1, j1 h2 -> +1,
+    j2 h2 -> +1, j3 h2 -> 0, j4 h1 -> 0. Iteration 1's imitator is always short: from
+    flat j0 h1, then h0 for j1..j4. Iteration 2's is flat but long at j2: j0 h1, j1 h1,
+    j2 h1, j3 h2, j4 h1. The buffer (minute, history): visits
+      it 1: (0,1) (1,2) (2,2) (3,2) (4,1)                         5 rows,  5 visits
+      it 2: + (0,1) (1,0) (2,0) (3,0) (4,0)                       9 rows, 10 visits
+      it 3: + (0,1) (1,1) (2,1) (3,2) (4,1)                      11 rows, 15 visits
+    each row labelled with the expert's action in that cell."""
+    from fxdelay.learning import imitators
+
+    monkeypatch.setitem(imitators.IMITATORS, "scripted", ScriptedImitator)
+    monkeypatch.setattr(ScriptedImitator, "fits", [])
+    feats = (10.0 * np.arange(5) + 1.0).reshape(1, 5, 1).astype(np.float32)  # x = 10 j + 1
+    params = ScriptedParams((ALWAYS_SHORT, FLAT_BUT_LONG_AT_2, ALWAYS_SHORT))
+    cfg = DIDAConfig(iterations=3, imitator="scripted", params=params)
+    its = run_dida(feats, HAND_LABELS, cfg, n_pending=1, seed=0)
+    assert [(it.rows, it.weight) for it in its] == [(5, 5), (9, 10), (11, 15)]
+    hand = {
+        1: {(0, 1): 1, (1, 2): 1, (2, 2): 1, (3, 2): 1, (4, 1): 1},
+        2: {(0, 1): 2, (1, 2): 1, (2, 2): 1, (3, 2): 1, (4, 1): 1}
+        | {(1, 0): 1, (2, 0): 1, (3, 0): 1, (4, 0): 1},
+        3: {(0, 1): 3, (1, 2): 1, (2, 2): 1, (3, 2): 2, (4, 1): 2}
+        | {(1, 0): 1, (2, 0): 1, (3, 0): 1, (4, 0): 1, (1, 1): 1, (2, 1): 1},
+    }
+    assert [f[0] for f in ScriptedImitator.fits] == [1, 2, 3]
+    for i, x, h, y, w in ScriptedImitator.fits:
+        minute = ((x[:, 0] - 1.0) / 10.0).round().astype(int)
+        got = {(int(j), int(k)): int(v) for j, k, v in zip(minute, h, w, strict=True)}
+        assert got == hand[i], i
+        # every row carries the expert's label of its own cell
+        assert [int(v) for v in y] == [
+            int(HAND_LABELS[0, j, k]) for j, k in zip(minute, h, strict=True)
+        ]
 
 
 @pytest.mark.parametrize(
