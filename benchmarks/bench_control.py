@@ -25,6 +25,7 @@ import time
 
 import numpy as np
 import torch
+from scipy.stats import bootstrap
 
 from fxdelay.common.manifest import library_versions, write_json_atomic
 from fxdelay.common.paths import reports_dir
@@ -111,6 +112,7 @@ def bench_train(env_id: str, seed: int, use_compile: bool) -> dict[str, dict[str
     x = algo.buffer.obs_t[: algo.buffer.size].clone()
     y = algo.policy.target(algo.buffer.labels_t[: algo.buffer.size]).clone()
     pos = algo.buffer.pos
+    train_buffer = algo.buffer.state_dict()
     algo.collect(0.0)  # held-out rows from the same imitator
     xv = algo.buffer.obs_t[pos : pos + 10_000].clone()
     yv = algo.policy.target(algo.buffer.labels_t[pos : pos + 10_000]).clone()
@@ -121,25 +123,47 @@ def bench_train(env_id: str, seed: int, use_compile: bool) -> dict[str, dict[str
     ]
     if use_compile:
         variants.append(("batch 256, lr 4e-3, torch.compile", 256, 4e-3, "compile"))
+    # what a DIDA iteration runs now: DIDA.train() itself (fused Adam, inputs standardised
+    # once), on the same 100k rows and starting weights
+    variants.append((f"now: DIDA.train() (batch {cfg.batch_size})", cfg.batch_size, None, "dida"))
     out = {}
     for label, bs, lr, mode in variants:
         algo.policy.load_state_dict(start_state)
-        algo.optimizer = torch.optim.Adam(algo.policy.parameters(), lr=lr)
+        algo.optimizer = torch.optim.Adam(algo.policy.parameters(), lr=lr or cfg.learning_rate)
         n_steps = int(4 * len(x) / bs)
         pol = algo.policy
         pol.train()
-        t0 = time.perf_counter()
-        if mode == "old":
-            _old_loop(algo, x, y, bs, n_steps)
+        if mode == "dida":
+            held_out = algo.buffer.state_dict()
+            algo.buffer.load_state_dict(train_buffer)
+            algo.optimizer = algo.make_optimizer(cfg.learning_rate)
+            secs = algo.train()[1]
+            algo.buffer.load_state_dict(held_out)
         else:
-            step = _make_step(algo)
-            _new_loop(algo, x, y, bs, n_steps, torch.compile(step) if mode == "compile" else step)
-        secs = time.perf_counter() - t0
+            t0 = time.perf_counter()
+            if mode == "old":
+                _old_loop(algo, x, y, bs, n_steps)
+            else:
+                step = _make_step(algo)
+                compiled = torch.compile(step) if mode == "compile" else step
+                _new_loop(algo, x, y, bs, n_steps, compiled)
+            secs = time.perf_counter() - t0
         pol.eval()
         with torch.no_grad():
             mse = float(algo.loss_fn(pol.raw(xv), yv))
         out[label] = {"seconds": secs, "heldout_mse": mse, "adam_steps": n_steps}
     return out
+
+
+def _ratio_interval(ratio: np.ndarray) -> tuple[float, float]:
+    """95% bootstrap interval (over seeds) of the geometric-mean MSE ratio: the variant
+    matches the baseline's loss where the interval holds 1."""
+    logs = np.log(ratio)
+    if len(logs) < 3 or np.ptp(logs) == 0:
+        g = float(np.exp(logs.mean()))
+        return g, g
+    ci = bootstrap((logs,), np.mean, confidence_level=0.95, random_state=0).confidence_interval
+    return float(np.exp(ci.low)), float(np.exp(ci.high))
 
 
 def main() -> None:
@@ -169,16 +193,19 @@ def main() -> None:
         secs = np.array([r[label]["seconds"] for r in runs])
         mse = np.array([r[label]["heldout_mse"] for r in runs])
         ratio = mse / base_mse
+        lo, hi = _ratio_interval(ratio)
         train[label] = {
             "seconds": secs.tolist(),
             "heldout_mse": mse.tolist(),
             "speedup": float(base / secs.mean()),
             "mse_ratio_vs_before": ratio.tolist(),
+            "mse_ratio_geomean_ci95": [lo, hi],
         }
         print(
             f"  {label:42s} {secs.mean():5.2f} ± {secs.std():4.2f} s  x{base / secs.mean():4.1f}"
             f"   held-out MSE {mse.mean():.5f} ± {mse.std():.5f}"
-            f" (ratio to before {ratio.mean():.2f} ± {ratio.std():.2f})"
+            f" (ratio to before {ratio.mean():.2f} ± {ratio.std():.2f}, geometric mean"
+            f" 95% CI [{lo:.2f}, {hi:.2f}])"
         )
     write_json_atomic(
         reports_dir() / "control" / "bench" / "bench.json",

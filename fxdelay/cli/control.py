@@ -368,6 +368,8 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _summary_line(r: Any) -> str:
+    from fxdelay.control.experiments import seeds_text
+
     s = r.summary()
 
     def ms(d: dict[str, float]) -> str:
@@ -385,8 +387,9 @@ def _summary_line(r: Any) -> str:
             f"after {m['env_steps']} steps"
         )
     noise = f" {r.task.noise}" if r.task.noise else ""
-    return f"{r.task.env_id} delay {r.task.delay:g}{noise} ({len(r.seeds)} seeds): " + ", ".join(
-        parts
+    return (
+        f"{r.task.env_id} delay {r.task.delay:g}{noise} ({seeds_text(len(r.seeds))}): "
+        + ", ".join(parts)
     )
 
 

@@ -184,10 +184,18 @@ class DelayedPolicy(nn.Module):
             self.out_mean.copy_(y.mean(0))
             self.out_scale.copy_(y.std(0).clamp_min(1e-6))
 
+    def standardise(self, x: torch.Tensor) -> torch.Tensor:
+        return (x - self.in_mean) / self.in_std
+
+    def raw_standardised(self, z: torch.Tensor) -> torch.Tensor:
+        """:meth:`raw` on inputs already standardised (training standardises the buffer
+        once per iteration instead of once per minibatch)."""
+        h = self.net(z)
+        return torch.tanh(h) if self.bounded else h
+
     def raw(self, x: torch.Tensor) -> torch.Tensor:
         """Network output in training units: logits, tanh in [-1, 1], or standardised values."""
-        h = self.net((x - self.in_mean) / self.in_std)
-        return torch.tanh(h) if self.bounded else h
+        return self.raw_standardised(self.standardise(x))
 
     def target(self, y: torch.Tensor) -> torch.Tensor:
         """Expert labels in training units (class indices for Discrete)."""
@@ -333,7 +341,7 @@ class DIDA:
         if loss == "cross_entropy" and not self.policy.discrete:
             raise ConfigError("cross_entropy loss needs a Discrete action space")
         self.loss_fn: nn.Module = nn.CrossEntropyLoss() if loss == "cross_entropy" else nn.MSELoss()
-        self.optimizer = torch.optim.Adam(self.policy.parameters(), lr=cfg.learning_rate)
+        self.optimizer = self.make_optimizer(cfg.learning_rate)
         label_dim = 1 if self.policy.discrete else int(np.prod(action_space.shape))
         self.buffer = RingBuffer(
             cfg.buffer_iterations * cfg.steps_per_iter, self.obs_dim, label_dim
@@ -346,6 +354,13 @@ class DIDA:
         self._normalised = False
         self._obs = np.zeros((cfg.n_envs, self.obs_dim), dtype=np.float32)
         self._true: np.ndarray | None = None
+
+    def make_optimizer(self, lr: float) -> torch.optim.Optimizer:
+        """Adam over the policy's weights. The fused kernel updates every tensor in one
+        call: the networks here are small, so an Adam step is mostly fixed per-tensor
+        cost, and fusing it cuts a 4-pass Pendulum fit by about a fifth
+        (benchmarks/bench_control.py)."""
+        return torch.optim.Adam(self.policy.parameters(), lr=lr, fused=True)
 
     # ------------------------------------------------------------------ stages
     def collect(self, beta: float) -> float:
@@ -395,9 +410,9 @@ class DIDA:
     def train(self) -> tuple[float, float]:
         """Gradient steps on minibatches of the buffer; returns (mean loss, seconds).
 
-        The minibatch indices of the whole iteration are drawn in one call and the loss is
-        summed as a tensor, so each Adam step costs one gather, one forward/backward and no
-        Python-side float conversion.
+        The minibatch indices of the whole iteration are drawn in one call, the buffer is
+        standardised once, and the loss is summed as a tensor, so each (fused) Adam step
+        costs one gather, one forward/backward and no Python-side float conversion.
         """
         cfg = self.config
         t0 = time.perf_counter()
@@ -409,15 +424,15 @@ class DIDA:
             return self._fit_lstsq(), time.perf_counter() - t0
         size = self.buffer.size
         n_steps = max(1, int(cfg.epochs * size / cfg.batch_size))
-        x_all = self.buffer.obs_t[:size]
+        z_all = self.policy.standardise(self.buffer.obs_t[:size])
         y_all = self.policy.target(self.buffer.labels_t[:size])
         idx_all = torch.randint(size, (n_steps, cfg.batch_size), generator=self.gen)
         self.policy.train()
         total = torch.zeros(())
-        raw, loss_fn, opt = self.policy.raw, self.loss_fn, self.optimizer
+        raw, loss_fn, opt = self.policy.raw_standardised, self.loss_fn, self.optimizer
         for k in range(n_steps):
             idx = idx_all[k]
-            loss = loss_fn(raw(x_all[idx]), y_all[idx])
+            loss = loss_fn(raw(z_all[idx]), y_all[idx])
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()

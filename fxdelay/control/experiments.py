@@ -409,7 +409,7 @@ def plot_task(result: TaskResult, path: Path) -> Path:
         title=(
             f"{result.task.env_id}, delay {result.task.delay:g}"
             + (f", {result.task.noise}" if result.task.noise else "")
-            + f" ({len(result.seeds)} seeds; DIDA starts at the expert's training steps)"
+            + f" ({seeds_text(len(result.seeds))}; DIDA starts at the expert's training steps)"
         ),
     )
 
@@ -551,3 +551,8 @@ def run_sweep(
     tasks = aggregate(results)
     write_sweep(tasks, root, config=config, seconds=time.perf_counter() - t0)
     return tasks
+
+
+def seeds_text(n: int) -> str:
+    """ "1 seed", "3 seeds": for titles and summary lines."""
+    return f"{n} seed" + ("" if n == 1 else "s")

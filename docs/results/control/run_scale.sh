@@ -7,7 +7,7 @@ cd "$(dirname "$0")/../../.."
 export PYTHONPATH=$PWD OMP_WAIT_POLICY=passive
 PY=${PY:-/work/main/.venv/bin/python}
 mkdir -p reports/scale/logs
-what=${1:?usage: run_scale.sh pendulum-dida|pendulum-baselines|halfcheetah-dida|walker2d-dida|swimmer-dida|reacher-expert|reacher-dida|halfcheetah-dida-1m|mujoco-asac}
+what=${1:?usage: run_scale.sh pendulum-dida|pendulum-baselines|halfcheetah-dida|walker2d-dida|swimmer-dida|reacher-expert|reacher-dida|halfcheetah-dida-1m|halfcheetah-dida-buffer50|mujoco-asac}
 case "$what" in
 pendulum-dida)  # 5 seeds x 25 iterations x 10,000 steps = 250k steps
     args=(--envs Pendulum-v1 --methods dida --seeds 0 1 2 3 4 --iterations 25) ;;
@@ -30,17 +30,21 @@ halfcheetah-dida-1m)  # seed 0 of halfcheetah-dida extended from 500k to 1M step
         cp "$src/dida/seed0/checkpoint.pt" "$dst/dida/seed0/"
     fi
     args=(--envs HalfCheetah-v5 --methods dida --seeds 0 --iterations 100 --eval-every 5) ;;
+halfcheetah-dida-buffer50)  # the imitator's data as the lever: the buffer keeps 50 iterations
+    # (500k rows) instead of 10, everything else as halfcheetah-dida (seeds 0 1 by default)
+    args=(--envs HalfCheetah-v5 --methods dida --seeds ${SEEDS:-0 1} --iterations "${ITER:-50}"
+          --eval-every 5 --buffer-iterations 50) ;;
 reacher-expert)  # the zoo has no Reacher agent: SAC, undelayed, 25k steps
     exec nice -n 19 "$PY" -m fxdelay control expert train --env Reacher-v5 --steps 25000 \
         --seed 0 >>"reports/scale/logs/$what.log" 2>&1 ;;
 mujoco-asac)
     args=(--envs "${ENV:-HalfCheetah-v5}" --methods a-sac --seeds ${SEEDS:-0} --baseline-steps "${STEPS:-30000}"
-          --baseline-eval-every 5000 --baseline-checkpoint-every 5000) ;;
+          --baseline-eval-every 10000 --baseline-checkpoint-every 5000) ;;
 *) echo "unknown run $what" >&2; exit 2 ;;
 esac
 out=reports/scale/${what%-baselines}
 [ "$what" = halfcheetah-dida-1m ] && out=reports/scale/halfcheetah-dida-1m
-[ "$what" = mujoco-asac ] && out=reports/scale/asac-${ENV:-HalfCheetah-v5}
+[ "$what" = mujoco-asac ] && out=reports/scale/asac-${ENV:-HalfCheetah-v5}${STEPS:+-$STEPS}
 [ "$what" = pendulum-baselines ] && out=reports/scale/pendulum-dida
 exec nice -n 19 "$PY" -m fxdelay control sweep --runner sequential --out "$out" \
     --eval-episodes 10 "${args[@]}" >>"reports/scale/logs/$what.log" 2>&1
