@@ -93,3 +93,8 @@ def test_sweep_on_local_ray_with_two_cpus(tmp_path: Path) -> None:
         res["methods"]["dida"].pop("seconds")
     assert a["methods"] == b["methods"] and a["references"] == b["references"]
     assert (ray_root / "LinearGaussian-d1" / "returns_vs_steps.png").exists()
+    # the manifest says where the trials ran: the local instance of 2 CPUs, one node
+    runner = json.loads((ray_root / "manifest.json").read_text())["runner"]
+    assert runner["name"] == "ray" and runner["address"] == "local"
+    assert runner["nodes"] == 1 and runner["cluster_cpus"] == 2.0
+    assert json.loads((seq / "manifest.json").read_text())["runner"] == {"name": "sequential"}

@@ -442,7 +442,12 @@ def write_task(result: TaskResult, folder: Path, *, config: Any, seconds: float)
 
 
 def write_sweep(
-    results: Sequence[TaskResult], root: Path, *, config: SweepConfig, seconds: float
+    results: Sequence[TaskResult],
+    root: Path,
+    *,
+    config: SweepConfig,
+    seconds: float,
+    runner: dict[str, Any] | None = None,
 ) -> None:
     """Per task folders, a cross-task ``summary.csv``, the delay and noise figures, manifest."""
     rows = []
@@ -509,7 +514,7 @@ def write_sweep(
                 root / f"{env_id}-noises.png",
                 title=f"stochastic {env_id}",
             )
-    write_manifest(root, kind="control-sweep", config=config, seconds=seconds)
+    write_manifest(root, kind="control-sweep", config=config, seconds=seconds, runner=runner or {})
 
 
 def run_sweep(
@@ -549,7 +554,9 @@ def run_sweep(
 
     results = runner.run(jobs, root / "trials", on_result)
     tasks = aggregate(results)
-    write_sweep(tasks, root, config=config, seconds=time.perf_counter() - t0)
+    write_sweep(
+        tasks, root, config=config, seconds=time.perf_counter() - t0, runner=runner.describe()
+    )
     return tasks
 
 

@@ -60,6 +60,10 @@ class Runner(Protocol):
         self, jobs: Sequence[Job], root: Path, on_result: OnResult | None = None
     ) -> list[Any]: ...
 
+    def describe(self) -> dict[str, Any]:
+        """Where the jobs ran, for the grid's manifest (after :meth:`run`)."""
+        ...
+
 
 def _check_unique(jobs: Sequence[Job]) -> None:
     names = [j.name for j in jobs]
@@ -72,6 +76,9 @@ class SequentialRunner:
     """Runs the unfinished jobs one after the other in this process."""
 
     name = "sequential"
+
+    def describe(self) -> dict[str, Any]:
+        return {"name": self.name}
 
     def run(self, jobs: Sequence[Job], root: Path, on_result: OnResult | None = None) -> list[Any]:
         _check_unique(jobs)

@@ -29,6 +29,12 @@ class RayRunner:
     def __init__(self, *, address: str | None = None, num_cpus: int | None = None) -> None:
         self.address = address
         self.num_cpus = num_cpus
+        self.cluster: dict[str, Any] = {}
+
+    def describe(self) -> dict[str, Any]:
+        """The address asked for and the cluster met (nodes, CPUs) on the last run that
+        submitted work: on a real cluster the manifest says so, not just "ray"."""
+        return {"name": self.name, "address": self.address or "local", **self.cluster}
 
     def _init(self) -> bool:
         """Start or join Ray; returns whether this runner started it (and must stop it)."""
@@ -66,6 +72,12 @@ class RayRunner:
                 todo.append(k)
         if todo:
             started = self._init()
+            nodes = [n for n in ray.nodes() if n.get("Alive")]
+            self.cluster = {
+                "nodes": len(nodes),
+                "cluster_cpus": float(ray.cluster_resources().get("CPU", 0.0)),
+                "ray_version": ray.__version__,
+            }
             try:
                 pending = {
                     ray.remote(num_cpus=jobs[k].threads, max_retries=0)(_remote_execute).remote(
