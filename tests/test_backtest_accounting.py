@@ -131,21 +131,43 @@ def test_action_table_that_does_not_match_is_refused(bad):
         run_backtest(m, bad)
 
 
-def test_parquet_lets_anyone_recompute_the_pnl(tmp_path):
+def test_parquet_holds_the_hand_worked_pnl_of_a_policy_still_short_at_the_close(tmp_path):
+    """Ramp (bars rise 6 pips each, no gaps), spread 0.2 pip, 10-s delay. Fills 1/6 into
+    bars 07:00-07:03: bids 1.1031, 1.1037, 1.1043 and, for the forced close at 07:03:10,
+    1.1049; mids 0.1 pip higher. Long, then short twice: still short at the session end,
+    closed by force at the 07:03:10 mid, paying half a spread there.
+
+      step 0  +1 from 0:   +6 pips on 1.10311, entry half spread  1e-5 / 1.10311
+      step 1  -1 from +1:  -6 pips on 1.10371, flip (two halves)  2e-5 / 1.10371
+      step 2  -1, closed:  -6 pips on 1.10431, forced close       1e-5 / 1.10491
+    """
     import pandas as pd
 
     m, _ = ramp_market(spread=2e-5)
-    r = run_backtest(m, actions(1, -1, 0))
-    path = r.to_parquet(tmp_path / "minutes.parquet")
-    f = pd.read_parquet(path)
-    prev = np.concatenate([[0], f["position"].to_numpy()[:-1]])
-    recomputed = (
-        f["position"] * (f["mid_next"] - f["mid"]) / f["mid"]
-        - np.abs(f["position"] - prev) * f["spread"] / 2 / f["mid"]
-    )
-    recomputed.iloc[-1] -= (
-        abs(f["position"].iloc[-1]) * f["spread"].iloc[-1] / 2 / f["mid_next"].iloc[-1]
-    )
-    np.testing.assert_allclose(
-        recomputed.to_numpy(), f["reward"].to_numpy(), rtol=1e-12, atol=1e-15
-    )
+    r = run_backtest(m, actions(1, -1, -1))
+    f = pd.read_parquet(r.to_parquet(tmp_path / "minutes.parquet"))
+    mids = [1.10311, 1.10371, 1.10431, 1.10491]
+    pnl = [6e-4 / 1.10311, -6e-4 / 1.10371, -6e-4 / 1.10431]
+    cost = [1e-5 / 1.10311, 2e-5 / 1.10371, 1e-5 / 1.10491]
+    reward = [p - c for p, c in zip(pnl, cost, strict=True)]
+    np.testing.assert_allclose(f["fill_bid"], [1.1031, 1.1037, 1.1043], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(f["mid"], mids[:3], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(f["mid_next"], mids[1:], rtol=0, atol=1e-12)
+    assert f["position"].tolist() == [1, -1, -1] and f["trade"].tolist() == [1, -2, 0]
+    np.testing.assert_allclose(f["pnl"], pnl, rtol=1e-9)
+    np.testing.assert_allclose(f["cost"], cost, rtol=1e-9)
+    np.testing.assert_allclose(f["reward"], reward, rtol=1e-9)
+    np.testing.assert_allclose(f["pnl_usd"], np.array(reward) * 100_000, rtol=1e-9)
+    np.testing.assert_allclose(f["equity_pct"], np.cumsum(reward) * 100, rtol=1e-9)
+    total = 100 * sum(reward)  # 0.0534852 - 0.0561742 - 0.0543326 - 0.0009051 (%)
+    assert total == pytest.approx(-0.0579267, abs=1e-6)
+    assert r.stats["Return [%]"] == pytest.approx(total, rel=1e-9)
+    assert r.daily.iloc[0] == pytest.approx(total, rel=1e-9)
+    # two trades: the long closed by the flip, the short closed by force at 07:03
+    t = r.trades
+    assert t["side"].tolist() == ["long", "short"]
+    assert [x.strftime("%H:%M") for x in t["exit_time"]] == ["07:01", "07:03"]
+    long_pnl = (6e-4 - 1e-5) / 1.10311 - 1e-5 / 1.10371
+    short_pnl = -6e-4 / 1.10371 - 1e-5 / 1.10371 - 6e-4 / 1.10431 - 1e-5 / 1.10491
+    np.testing.assert_allclose(t["pnl_pct"], [100 * long_pnl, 100 * short_pnl], rtol=1e-9)
+    np.testing.assert_allclose(t["holding_min"], [1.0, 2.0])
