@@ -409,7 +409,7 @@ def plot_task(result: TaskResult, path: Path) -> Path:
         title=(
             f"{result.task.env_id}, delay {result.task.delay:g}"
             + (f", {result.task.noise}" if result.task.noise else "")
-            + f" ({len(result.seeds)} seeds; DIDA starts at the expert's training steps)"
+            + f" ({seeds_text(len(result.seeds))}; DIDA starts at the expert's training steps)"
         ),
     )
 
@@ -442,7 +442,12 @@ def write_task(result: TaskResult, folder: Path, *, config: Any, seconds: float)
 
 
 def write_sweep(
-    results: Sequence[TaskResult], root: Path, *, config: SweepConfig, seconds: float
+    results: Sequence[TaskResult],
+    root: Path,
+    *,
+    config: SweepConfig,
+    seconds: float,
+    runner: dict[str, Any] | None = None,
 ) -> None:
     """Per task folders, a cross-task ``summary.csv``, the delay and noise figures, manifest."""
     rows = []
@@ -509,7 +514,7 @@ def write_sweep(
                 root / f"{env_id}-noises.png",
                 title=f"stochastic {env_id}",
             )
-    write_manifest(root, kind="control-sweep", config=config, seconds=seconds)
+    write_manifest(root, kind="control-sweep", config=config, seconds=seconds, runner=runner or {})
 
 
 def run_sweep(
@@ -549,5 +554,12 @@ def run_sweep(
 
     results = runner.run(jobs, root / "trials", on_result)
     tasks = aggregate(results)
-    write_sweep(tasks, root, config=config, seconds=time.perf_counter() - t0)
+    write_sweep(
+        tasks, root, config=config, seconds=time.perf_counter() - t0, runner=runner.describe()
+    )
     return tasks
+
+
+def seeds_text(n: int) -> str:
+    """ "1 seed", "3 seeds": for titles and summary lines."""
+    return f"{n} seed" + ("" if n == 1 else "s")
