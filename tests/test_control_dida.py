@@ -151,13 +151,13 @@ def test_dida_pendulum_far_above_the_naive_expert() -> None:
     on the same 10 test episodes.
 
     Measured on seeds 0-6 (normalised (dida - naive) / (expert - naive) after 8 iterations):
-    0.95, 0.88, 0.93, 0.97, 0.90, 0.96, 0.97 (the final scores -153..-213 spread by ~20,
-    against a DIDA - naive gap of ~500); after 7 iterations one seed was still at 0.70,
-    after 10 all were 0.90-0.97 (a previous 250k-step run reached 0.97). The bound 0.75
-    leaves room for platform noise. Planted errors score at or below 0 here: labels on the
-    delayed state -696 (-0.03), an imitator blind to the pending actions -740 (-0.11),
-    behaviour cloning (β = 1 throughout) -826 (-0.27); seed 0 unchanged: -153 (0.95).
-    Takes 6-15 s on the 2-core box (torch threads 1).
+    0.97, 0.87, 0.96, 0.94, 0.89, 0.97, 0.99 (final scores -140..-202, a spread of ~20,
+    against a DIDA - naive gap of ~500); after 7 iterations seed 0 was still at 0.65, after
+    10 all were 0.90-0.99 (a previous 250k-step run reached 0.97). The bound 0.75 leaves
+    room for platform noise. Planted errors score at or below 0 here: labels on the delayed
+    state -682 (-0.01), an imitator blind to the pending actions -721 (-0.08), behaviour
+    cloning (β = 1 throughout) -893 (-0.39); unchanged, seed 0 scores -140 (0.97).
+    Takes 4-9 s on the 2-core box (torch threads 1).
     """
     root = experts_available()
     expert = load_expert("Pendulum-v1", ExpertSpec(), experts_root=root)
