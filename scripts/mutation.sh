@@ -31,6 +31,7 @@ PY
     date -u +%FT%TZ > "$store/.imported"
 fi
 export FXDELAY_TEST_STORE=$store OMP_WAIT_POLICY=passive OMP_NUM_THREADS=1
+export FXDELAY_EXPERTS=${FXDELAY_EXPERTS:-$FXDELAY_SHARED/experts}  # the zoo agents
 unset PYTHONPATH  # the mutated copy, not this tree, must be imported
 mutmut run --max-children "${JOBS:-$(nproc)}" "$@"
 python scripts/mutation_report.py
