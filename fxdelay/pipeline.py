@@ -22,7 +22,6 @@ from fxdelay.backtest.engine import BacktestResult, run_backtest
 from fxdelay.backtest.policies import reference_actions
 from fxdelay.backtest.uncertainty import BootstrapConfig
 from fxdelay.common.errors import ConfigError, ModelError
-from fxdelay.common.lock import stage_lock
 from fxdelay.common.paths import reports_dir
 from fxdelay.common.stage import load_or_build
 from fxdelay.learning.dida import DIDAConfig
@@ -175,19 +174,16 @@ class Pipeline:
                 "(run `fxdelay expert train` with the same options)"
             )
 
-        if retrain:
-            with stage_lock(folder, self.say):
-                expert = build()
-        else:
-            expert = load_or_build(
-                folder,
-                what=f"expert seed {seed}",
-                load=load,
-                build=build if train_missing else None,
-                say=self.say,
-                hint="run `fxdelay expert train` with the same options to rebuild it",
-                missing=missing,
-            )
+        expert = load_or_build(
+            folder,
+            what=f"expert seed {seed}",
+            load=load,
+            build=build if train_missing or retrain else None,
+            say=self.say,
+            hint="run `fxdelay expert train` with the same options to rebuild it",
+            missing=missing,
+            rebuild=retrain,
+        )
         self._experts[seed] = expert
         return expert
 
@@ -226,10 +222,9 @@ class Pipeline:
             self.say(f"{tag}: reusing {run.folder} (iteration {run.selected})")
             return run
 
-        if retrain:
-            with stage_lock(folder, self.say):
-                return build()
-        return load_or_build(folder, what=tag, load=load, build=build, say=self.say)
+        return load_or_build(
+            folder, what=tag, load=load, build=build, say=self.say, rebuild=retrain
+        )
 
     # -- evaluation ----------------------------------------------------------------------
     def dida_table(self, run: DIDARun, year: int | str, iteration: int | None = None) -> np.ndarray:

@@ -129,6 +129,33 @@ def test_load_or_build_without_a_builder_is_one_sentence(tmp_path):
     assert "manifest.json is damaged" in msg and msg.endswith("retrain it") and "\n" not in msg
 
 
+def test_load_or_build_rebuild_builds_a_whole_stage_under_its_lock(tmp_path):
+    """``rebuild`` (``--force``): the whole stage is neither verified nor loaded but built,
+    while the stage's flock is held (a second open file description cannot take it)."""
+    folder = _stage(tmp_path / "s")
+    said: list[str] = []
+
+    def build():
+        fd = os.open(lock_path(folder), os.O_RDWR)
+        try:
+            with pytest.raises(BlockingIOError):
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        finally:
+            os.close(fd)
+        return "built"
+
+    def load(f, m):
+        raise AssertionError("a rebuild must not load the stage")
+
+    assert (
+        load_or_build(folder, what="x", load=load, build=build, say=said.append, rebuild=True)
+        == "built"
+    )
+    assert said == []
+    with pytest.raises(ValueError, match="cannot rebuild x"):
+        load_or_build(folder, what="x", load=load, build=None, say=said.append, rebuild=True)
+
+
 def test_lock_is_reentrant_in_one_process(tmp_path):
     with stage_lock(tmp_path / "s"), stage_lock(tmp_path / "s"):
         pass

@@ -28,6 +28,7 @@ def load_or_build(
     say: Callable[[str], None],
     hint: str = "",
     missing: Callable[[], T] | None = None,
+    rebuild: bool = False,
 ) -> T:
     """The stage in ``folder``: loaded when whole, else built by ``build()``.
 
@@ -35,10 +36,15 @@ def load_or_build(
     and must raise :class:`DamagedFileError` for anything else it finds wrong.
     ``build`` is None where the current command cannot build the stage: damage then
     raises :class:`DamagedFileError` with ``hint``, and a missing stage calls
-    ``missing()`` (which raises the caller's own error).
+    ``missing()`` (which raises the caller's own error). With ``rebuild`` the stage is
+    built under the lock whatever the folder holds (``--force``); it needs ``build``.
     """
     folder = Path(folder)
+    if rebuild and build is None:
+        raise ValueError(f"cannot rebuild {what}: no builder given")
     with stage_lock(folder, say):
+        if rebuild:
+            return build()
         if folder.exists():
             try:
                 return load(folder, read_verified(folder))
