@@ -53,6 +53,95 @@ def small_run(eurusd_store, tmp_path_factory):
     return pipe, yr, out, messages, root
 
 
+# -- an independent replay: bars -> fill mids -> plain-loop rollout and P&L -------------------
+
+
+@pytest.fixture(scope="module")
+def minute_prices(eurusd_store):
+    """Per year: 1 January (UTC) and bid open/close on every minute from it, a missing
+    bar flat at the last close (the data's own convention, README)."""
+    import numpy as np
+    import pandas as pd
+
+    from fxdelay.data import load_bars
+
+    out = {}
+    for year in (2018, 2019):
+        start = pd.Timestamp(f"{year}-01-01", tz="UTC")
+        bars = load_bars(
+            "EURUSD",
+            start=start - pd.Timedelta(days=3),
+            end=f"{year}-12-31 23:59",
+            data_dir=eurusd_store,
+        )
+        minute = (pd.DatetimeIndex(bars.index) - start) // pd.Timedelta(minutes=1)
+        inside = minute.to_numpy() >= 0
+        n = 366 * 1440
+        opens, closes = np.full(n, np.nan), np.full(n, np.nan)
+        opens[minute[inside]] = bars["open"].to_numpy()[inside]
+        closes[minute[inside]] = bars["close"].to_numpy()[inside]
+        last = bars["close"].to_numpy()[~inside][-1]  # the close before 1 January
+        missing = np.isnan(closes)  # a missing bar is flat at the last close
+        closes = pd.Series(closes).ffill().fillna(last).to_numpy()
+        opens[missing] = np.concatenate([[last], closes[:-1]])[missing]
+        out[year] = (start, opens, closes)
+    return out
+
+
+def plain_replay(prices, days, table, delay_s, spread=1e-5, start_min=420, steps=60):
+    """Daily returns (%) and per-step rewards of ``table`` (D, N, 3) replayed with the
+    fill ``delay_s`` (< 60 s) into each bar on the line from its open to its close, the
+    position marked at bid + spread / 2, half a spread per unit traded, flat at the end."""
+    start, opens, closes = prices
+    frac = delay_s / 60.0
+    daily, rewards, positions = [], [], []
+    for d, day in enumerate(days):
+        i0 = int((day - start).total_seconds() // 60) + start_min
+        mid = [
+            opens[i0 + j] + frac * (closes[i0 + j] - opens[i0 + j]) + spread / 2
+            for j in range(steps + 1)
+        ]
+        prev, total = 0, 0.0
+        for j in range(steps):
+            a = int(table[d, j, prev + 1])
+            r = a * (mid[j + 1] - mid[j]) / mid[j] - abs(a - prev) * (spread / 2) / mid[j]
+            if j == steps - 1:
+                r -= abs(a) * (spread / 2) / mid[steps]  # the forced close
+            rewards.append(r)
+            positions.append(a)
+            total += r
+            prev = a
+        daily.append(100 * total)
+    return daily, rewards, positions
+
+
+def plain_trades(positions, steps=60):
+    """Runs of one non-flat position within a day (a flip starts a new one)."""
+    n = 0
+    for k, a in enumerate(positions):
+        prev = 0 if k % steps == 0 else positions[k - 1]
+        n += a != 0 and a != prev
+    return n
+
+
+def policy_tables(yr):
+    """Each report policy's table as the stages stored it: the expert's on the year, the
+    DIDA runs' tables at their selected iteration, the references."""
+    import numpy as np
+
+    m = yr.market
+    out = {}
+    for s in SMALL.seeds:
+        t = yr.experts[s].table(m)
+        out[f"expert_seed{s}"], out[f"naive_seed{s}"] = (t, 0.0), (t, 10.0)
+        run, run0 = yr.runs[s], yr.runs0[s]
+        out[f"dida_seed{s}"] = (run.tables(2019)[run.selected - 1], 10.0)
+        out[f"imitator0_seed{s}"] = (run0.tables(2019)[run0.selected - 1], 10.0)
+    for ref, a in (("flat", 0), ("long", 1), ("short", -1)):
+        out[ref] = (np.full((m.n_days, m.steps, 3), a, np.int8), 10.0)
+    return out
+
+
 def test_report_folder_is_complete(small_run):
     _, yr, out, _, _ = small_run
     for name in (
@@ -80,6 +169,57 @@ def test_report_folder_is_complete(small_run):
     assert man["year"] == 2019 and man["seeds"] == [0, 1]
     assert man["config"]["market"]["delay_s"] == 10.0 and "xgboost" in "".join(man["versions"])
     assert man["data_range"][0].startswith("2019-01")
+
+
+def test_report_numbers_equal_an_independent_replay(small_run, minute_prices):
+    """stats.csv, daily_returns.csv and each policy's minutes equal a plain-loop replay
+    of the policy's stored table on the bars (not the engine)."""
+    import numpy as np
+    import pandas as pd
+
+    _, yr, out, _, _ = small_run
+    stats = pd.read_csv(out / "stats.csv", index_col=0)
+    daily = pd.read_csv(out / "daily_returns.csv", index_col=0)
+    tables = policy_tables(yr)
+    assert set(tables) == set(stats.index) == set(daily.columns)
+    days = yr.market.days
+    assert len(days) == len(daily) and days[0] == pd.Timestamp("2019-01-02", tz="UTC")
+    for name, (table, delay) in tables.items():
+        d, rewards, pos = plain_replay(minute_prices[2019], days, table, delay)
+        np.testing.assert_allclose(daily[name].to_numpy(), d, rtol=1e-9, atol=1e-12, err_msg=name)
+        assert stats.loc[name, "Return [%]"] == pytest.approx(sum(d), rel=1e-9, abs=1e-12), name
+        assert stats.loc[name, "# Trades"] == plain_trades(pos), name
+        assert stats.loc[name, "Exposure Time [%]"] == pytest.approx(
+            100 * np.mean(np.array(pos) != 0)
+        ), name
+        minutes = pd.read_parquet(out / "minutes" / f"{name}.parquet")
+        assert minutes["position"].tolist() == pos, name
+        np.testing.assert_allclose(minutes["reward"], rewards, rtol=1e-9, atol=1e-15)
+        np.testing.assert_allclose(
+            minutes["equity_pct"], 100 * np.cumsum(rewards), rtol=1e-9, atol=1e-12
+        )
+    assert stats.loc["flat", "Return [%]"] == 0.0 and stats.loc["flat", "# Trades"] == 0
+    assert stats.loc["long", "# Trades"] == len(days)  # one long per session, closed by force
+
+
+def test_selected_iterations_are_the_best_on_the_validation_year(small_run, minute_prices):
+    """Each DIDA run's validation scores equal a plain replay of its stored 2018 tables
+    under the delay, and the selected iteration is the best of them (the first best)."""
+    import numpy as np
+
+    pipe, yr, _, _, _ = small_run
+    days = pipe.market(2018, train=True).days
+    for s in SMALL.seeds:
+        for run, delay in ((yr.runs[s], 10.0), (yr.runs0[s], 0.0)):
+            tables = run.tables(2018)
+            assert len(tables) == len(run.scores) == SMALL.dida.iterations
+            plain = [sum(plain_replay(minute_prices[2018], days, t, delay)[0]) for t in tables]
+            got = [r["validation_return_pct"] for r in run.scores]
+            np.testing.assert_allclose(got, plain, rtol=1e-9, atol=1e-12)
+            assert run.selected == 1 + int(np.argmax(plain))
+        assert yr.experts[s].iteration == 1 + int(
+            np.argmax([r["validation_return_pct"] for r in yr.experts[s].scores])
+        )
 
 
 def test_results_are_consistent(small_run):
@@ -140,7 +280,7 @@ def test_decomposition_and_intervals(small_run):
     assert "blocks of 5 trading days" in html and "never used to choose" in html
 
 
-def test_spread_table(small_run, eurusd_store):
+def test_spread_table(small_run, eurusd_store, minute_prices):
     from fxdelay.pipeline import spread_sensitivity
     from fxdelay.reports.run import spread_pivot, spread_verdict
 
@@ -163,8 +303,12 @@ def test_spread_table(small_run, eurusd_store):
     )
     assert set(r["mode"]) == {"replayed"}
     est = r[r["seed"] == "0"].pivot_table(index="policy", columns="spread_pips", values="estimate")
+    tables = policy_tables(yr)
     for policy in ("expert", "naive", "dida"):
         assert est.loc[policy, 0.5] < est.loc[policy, 0.1] + 1e-6
+        # the replay at 0.5 pip is the plain loop's on the same table at that spread
+        plain = plain_replay(minute_prices[2019], yr.market.days, *tables[f"{policy}_seed0"], 5e-5)
+        assert est.loc[policy, 0.5] == pytest.approx(sum(plain[0]), rel=1e-9, abs=1e-12)
     assert est.loc["dida", 0.1] == pytest.approx(yr.results["dida_seed0"].stats["Return [%]"])
 
 
@@ -183,14 +327,39 @@ def test_second_run_reuses_everything(small_run, eurusd_store):
         assert (pipe.expert(seed).table(market) == first.expert(seed).table(market)).all()
 
 
-def test_loaded_report_for_notebooks(small_run):
-    _, yr, out, _, _ = small_run
+def test_loaded_report_for_notebooks(small_run, minute_prices):
+    import numpy as np
+
+    pipe, yr, out, _, _ = small_run
     rep = load_report(out)
     assert set(rep.policies) == set(yr.results)
-    assert rep.minutes("dida_seed0")["reward"].sum() * 100 == pytest.approx(
-        yr.results["dida_seed0"].stats["Return [%]"]
-    )
-    assert rep.latency is not None and len(rep.latency) == 9  # 3 delays x (2 seeds + mean)
+    # the notebook's numbers are the independent replay's, not the engine's own parquet
+    tables = policy_tables(yr)
+    days = yr.market.days
+    for name in ("dida_seed0", "naive_seed1"):
+        d, rewards, _ = plain_replay(minute_prices[2019], days, *tables[name])
+        np.testing.assert_allclose(rep.minutes(name)["reward"], rewards, rtol=1e-9, atol=1e-15)
+        np.testing.assert_allclose(rep.daily[name], d, rtol=1e-9, atol=1e-12)
+        assert rep.stats.loc[name, "Return [%]"] == pytest.approx(sum(d), rel=1e-9)
+    lat = rep.latency
+    assert lat is not None and len(lat) == 9  # 3 delays x (2 seeds + mean)
+    for s in SMALL.seeds:
+        expert_table = tables[f"naive_seed{s}"][0]
+        for delay in (0.0, 10.0, 30.0):
+            row = lat[(lat["delay_s"] == delay) & (lat["seed"].astype(str) == str(s))].iloc[0]
+            naive = sum(plain_replay(minute_prices[2019], days, expert_table, delay)[0])
+            assert row["naive_return_pct"] == pytest.approx(naive, rel=1e-9, abs=1e-12)
+            run = pipe.dida(s, delay, full=delay == 0.0)  # reused, never trained here
+            dida = plain_replay(
+                minute_prices[2019], days, run.tables(2019)[run.selected - 1], delay
+            )
+            assert row["dida_return_pct"] == pytest.approx(sum(dida[0]), rel=1e-9, abs=1e-12)
+            assert row["dida_selected"] == run.selected
+    for delay in (0.0, 10.0, 30.0):  # the seed-mean policy's return is the seeds' mean
+        g = lat[lat["delay_s"] == delay]
+        g = g.set_index(g["seed"].astype(str))
+        for col in ("naive_return_pct", "dida_return_pct"):
+            assert g.loc["mean", col] == pytest.approx(g.loc[["0", "1"], col].mean(), rel=1e-9)
     assert rep.decomposition is not None and "adaptation_effect" in rep.decomposition
     assert "uncertainty" in rep.stats_json
 
@@ -230,12 +399,32 @@ def test_cli_bad_market_options_are_one_sentence(bad, eurusd_store, tmp_path, ca
     assert not any(tmp_path.iterdir())  # nothing half-written
 
 
-def test_cli_heatmap_on_demand(small_run, eurusd_store, tmp_path):
-    _, _, _, _, root = small_run
+def test_cli_heatmap_on_demand(small_run, eurusd_store, tmp_path, minute_prices):
+    _, yr, _, _, root = small_run
     out = tmp_path / "h.png"
     heatmap = ["report", "heatmap", "--year", "2019", "--policy", "dida", "--iteration", "2"]
     assert main([*heatmap, "--out", str(out), *stores(eurusd_store, root), *SMALL_ARGS]) == 0
-    assert out.stat().st_size > 1000
+    # the picture's colours are DIDA's iteration-2 actions on 2019 (seed 0) of the run the
+    # command's options name (the CLI cannot set SMALL's tree sizes: its own run), rolled
+    # out from the run's stored table by a plain loop: share of short / flat / long cells
+    import matplotlib.image
+    import numpy as np
+
+    from fxdelay.cli.common import run_config_from_args
+    from fxdelay.cli.main import build_parser
+
+    cfg = run_config_from_args(
+        build_parser().parse_args([*heatmap, *stores(eurusd_store, root), *SMALL_ARGS])
+    )
+    said: list[str] = []
+    run = Pipeline(cfg, data_dir=eurusd_store, reports_root=root, progress=said.append).dida(0)
+    assert any("reusing" in m for m in said) and not any("training" in m for m in said)
+    _, _, pos = plain_replay(minute_prices[2019], yr.market.days, run.tables(2019)[1], 10.0)
+    want = np.array([np.mean(np.array(pos) == a) for a in (-1, 0, 1)])
+    img = (matplotlib.image.imread(out)[..., :3] * 255).round().astype(int)
+    colours = [(0xD6, 0x27, 0x28), (0xF2, 0xF2, 0xF2), (0x2C, 0xA0, 0x2C)]  # short, flat, long
+    pixels = np.array([(img == c).all(-1).sum() for c in colours], dtype=float)
+    np.testing.assert_allclose(pixels / pixels.sum(), want, atol=0.01)  # seen: 0.003
 
 
 def test_run_config_rejects_validation_in_training():
@@ -283,7 +472,7 @@ def test_analysis_notebook_runs(small_run):
     )
 
 
-def test_both_imitators_side_by_side_and_reloaded_tables(small_run, eurusd_store):
+def test_both_imitators_side_by_side_and_reloaded_tables(small_run, eurusd_store, minute_prices):
     """An Extra Trees run beside the boosted one: the report shows both; a reloaded
     run's kept model predicts exactly the tables it stored."""
     import dataclasses
@@ -305,6 +494,16 @@ def test_both_imitators_side_by_side_and_reloaded_tables(small_run, eurusd_store
     assert sorted(set(table["imitator"])) == ["extra-trees", "xgboost"]
     assert len(table) == 2 * len(SMALL.seeds)
     assert table["agreement_own_path"].between(0.5, 1.0).all()
+    # every row's numbers from the run's stored tables, replayed by the plain loop
+    for _, row in table.iterrows():
+        run = yr.imitators[row["imitator"]][int(row["seed"])]
+        best = 1 + int(np.argmax([r["validation_return_pct"] for r in run.scores]))
+        assert row["selected_iteration"] == run.selected == best
+        d, _, pos = plain_replay(
+            minute_prices[2019], yr.market.days, run.tables(2019)[best - 1], 10.0
+        )
+        assert row["return_2019_pct"] == pytest.approx(sum(d), rel=1e-9, abs=1e-12)
+        assert row["trades_per_day_2019"] == pytest.approx(plain_trades(pos) / len(d))
     html = (out / "report.html").read_text()
     assert "Imitators side by side" in html and (out / "imitators_validation.png").is_file()
     market = pipe.market(2019)
