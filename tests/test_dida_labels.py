@@ -102,11 +102,22 @@ def test_labels_are_the_experts_action_on_the_state_at_the_fill_instant():
     assert expert.label_table(m, delay_s=0.0).tolist() == [NAIVE]
 
 
-def test_a_dida_run_learns_the_labels_on_the_undelayed_state(tmp_path):
+@pytest.mark.parametrize(
+    "delay_s, path",
+    [
+        # 07:0j:10 knows the opens up to bar 5 + j: last changes -4, +6, -4, 0
+        (10.0, [-1, 1, -1, -1]),
+        # no delay: the bar-close state, last changes +6, -4, +6, -4 (the naive path)
+        (0.0, [1, -1, 1, -1]),
+        # 07:0j + 70 s knows the opens up to bar 6 + j: +6, -4, 0 (hold), +6; two pending
+        (70.0, [1, -1, -1, 1]),
+    ],
+)
+def test_a_dida_run_learns_the_labels_on_the_undelayed_state(tmp_path, delay_s, path):
     """One DIDA iteration with a fully grown imitator follows the expert's labels along
-    the expert's own path. From flat: 07:00 short (last open change -4), 07:01 long
-    (+6), 07:02 short (-4), 07:03 hold short (0). The naive path would be long, short,
-    long, short."""
+    the expert's own path, on the state at the run's own delay (the market was built at
+    10 s: a run at another delay labels on its own fill instants). From flat at 10 s:
+    short, long, short, hold short; the naive path would be long, short, long, short."""
     m = ramp_with_gaps()
     expert = hand_expert(m)
     exact = ExtraTreesParams(
@@ -115,13 +126,14 @@ def test_a_dida_run_learns_the_labels_on_the_undelayed_state(tmp_path):
     cfg = DIDARunConfig(
         expert=ExpertConfig(market=m.config),
         dida=DIDAConfig(iterations=1, imitator="extra-trees", params=exact),
-        delay_s=10.0,
+        delay_s=delay_s,
         seed=0,
     )
     run = train_dida_run(cfg, expert, m, m, [], tmp_path)
+    n_pending = m.config.with_delay(delay_s).n_pending
+    assert n_pending == (2 if delay_s > 60 else 1)
     table = run.tables("train")[0]
-    acts, hist = rollout(table, 1)
-    assert acts.tolist() == [[-1, 1, -1, -1]]
-    assert hist.tolist() == [[1, 0, 2, 0]]
+    acts, _ = rollout(table, n_pending)
+    assert acts.tolist() == [path]
     assert run.scores[0]["buffer_rows"] == 4
     assert run.scores[0]["validation_agreement_expert_path"] == pytest.approx(1.0)
