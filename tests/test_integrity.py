@@ -9,7 +9,7 @@ import os
 import pytest
 
 from fxdelay.common import integrity
-from fxdelay.common.integrity import DamagedFileError, read_verified
+from fxdelay.common.integrity import DamagedFileError, check_listed, read_verified
 from fxdelay.common.lock import lock_path, resume_path, stage_lock
 from fxdelay.common.manifest import read_json, staged_dir, write_manifest
 from fxdelay.common.stage import load_or_build
@@ -31,6 +31,59 @@ def test_manifest_lists_every_file_with_size_and_hash(tmp_path):
     assert man["files"]["model.bin"]["size"] == 1000
     assert man["files"]["model.bin"]["hashed_bytes"] == 1000
     assert len(man["files"]["model.bin"]["sha256"]) == 64
+
+
+def test_a_sub_stage_is_listed_by_its_own_manifest(tmp_path):
+    """A root over finished sub-stages (a control sweep over its trials) lists each one by
+    its manifest's size and SHA-256 (worked with hashlib here), not by its files; a
+    sub-folder without a manifest still has each file hashed. Damage is still caught:
+    a changed sub-manifest by the root's check, a damaged file of the sub-stage by the
+    sub-manifest when it is reached through the root (``check_listed``)."""
+    import hashlib
+
+    root = tmp_path / "sweep"
+    trial = root / "trials" / "t" / "seed0"
+    trial.mkdir(parents=True)
+    (trial / "ckpt.pt").write_bytes(b"x" * 500)
+    write_manifest(trial, kind="trial", config={})
+    (root / "loose").mkdir()
+    (root / "loose" / "part.bin").write_bytes(b"abc")
+    (root / "summary.csv").write_text("a,b\n")
+    write_manifest(root, kind="sweep", config={})
+
+    files = read_verified(root, kind="sweep")["files"]
+    assert set(files) == {"trials/t/seed0/manifest.json", "loose/part.bin", "summary.csv"}
+    sub = (trial / "manifest.json").read_bytes()
+    assert files["trials/t/seed0/manifest.json"] == {
+        "size": len(sub),
+        "sha256": hashlib.sha256(sub).hexdigest(),
+        "hashed_bytes": len(sub),
+        "sub_manifest": True,
+    }
+    assert files["loose/part.bin"]["sha256"] == hashlib.sha256(b"abc").hexdigest()
+    assert "sub_manifest" not in files["loose/part.bin"]
+
+    man = read_verified(root)
+    assert check_listed(root, man, "trials/t/seed0/ckpt.pt") == trial / "ckpt.pt"
+    with pytest.raises(DamagedFileError, match="not listed"):
+        check_listed(root, man, "trials/t/seed0/other.pt")
+    (trial / "ckpt.pt").write_bytes(b"y" * 500)  # the sub-stage's file: its manifest sees it
+    with pytest.raises(DamagedFileError, match="SHA-256") as info:
+        check_listed(root, man, "trials/t/seed0/ckpt.pt")
+    assert info.value.path == trial / "ckpt.pt"
+    (trial / "ckpt.pt").write_bytes(b"x" * 500)
+    (trial / "manifest.json").write_bytes(sub.replace(b'"trial"', b'"tria1"'))  # same size
+    with pytest.raises(DamagedFileError, match="SHA-256") as info:
+        read_verified(root)
+    assert info.value.path == trial / "manifest.json"
+    with pytest.raises(DamagedFileError, match="SHA-256") as info:
+        check_listed(root, man, "trials/t/seed0/ckpt.pt")
+    assert info.value.path == trial / "manifest.json"
+    (trial / "manifest.json").write_bytes(sub)
+    (root / "loose" / "part.bin").write_bytes(b"abd")  # no manifest of its own: hashed here
+    with pytest.raises(DamagedFileError, match="SHA-256") as info:
+        read_verified(root)
+    assert info.value.path == root / "loose" / "part.bin"
 
 
 @pytest.mark.parametrize(

@@ -3,7 +3,8 @@
 A stage folder (an expert, a DIDA run, a report) is written under a temporary name and
 moved into place whole (:func:`fxdelay.common.manifest.staged_dir`); its
 ``manifest.json`` is written last and lists every other file with its size and
-SHA-256 (:func:`file_records`). A disk that filled up, a copy that was interrupted or
+SHA-256 (:func:`file_records`); a sub-folder that is a finished stage of its own is
+listed by its manifest alone. A disk that filled up, a copy that was interrupted or
 a file edited by hand then shows up as a mismatch on load (:func:`read_verified`),
 named in one sentence, instead of as a traceback from deep inside XGBoost or numpy.
 
@@ -70,21 +71,45 @@ def file_record(path: Path) -> dict[str, Any]:
 
 
 def _listed(folder: Path) -> list[Path]:
-    """Every file of a stage folder except its manifest and hidden entries (locks, temps)."""
-    out = []
-    for p in sorted(folder.rglob("*")):
-        rel = p.relative_to(folder)
-        if any(part.startswith(".") for part in rel.parts) or rel.as_posix() == MANIFEST:
-            continue
-        if p.is_file():
-            out.append(p)
+    """Every file of a stage folder except its manifest and hidden entries (locks, temps);
+    of a sub-folder holding a manifest of its own (a finished sub-stage), that manifest
+    alone: it lists the sub-folder's files with their checksums, so they are not hashed
+    again (see :func:`file_records`)."""
+    out: list[Path] = []
+
+    def walk(d: Path) -> None:
+        for p in sorted(d.iterdir()):
+            if p.name.startswith("."):
+                continue
+            if p.is_dir():
+                if p.is_symlink():
+                    continue  # as rglob: a linked folder is not descended into
+                if (p / MANIFEST).is_file():
+                    out.append(p / MANIFEST)
+                else:
+                    walk(p)
+            elif p.is_file() and p != folder / MANIFEST:
+                out.append(p)
+
+    walk(folder)
     return out
 
 
 def file_records(folder: Path) -> dict[str, dict[str, Any]]:
-    """``{relative posix path: record}`` for every file in ``folder`` but the manifest."""
+    """``{relative posix path: record}`` for every file in ``folder`` but the manifest.
+
+    A sub-folder with its own ``manifest.json`` (a control sweep's trials and tasks) is
+    one record, that manifest's, marked ``"sub_manifest": true``: its files are listed
+    with their checksums there and checked when that sub-stage is loaded (or through
+    :func:`check_listed`), while a damaged sub-manifest fails this folder's check."""
     folder = Path(folder)
-    return {p.relative_to(folder).as_posix(): file_record(p) for p in _listed(folder)}
+    out = {}
+    for p in _listed(folder):
+        rec = file_record(p)
+        if p.name == MANIFEST:
+            rec["sub_manifest"] = True
+        out[p.relative_to(folder).as_posix()] = rec
+    return out
 
 
 def check_file(path: Path, record: dict[str, Any]) -> None:
@@ -148,11 +173,22 @@ def read_verified(folder: Path, kind: str | None = None) -> dict[str, Any]:
 def check_listed(folder: Path, man: dict[str, Any], name: str) -> Path:
     """The path of ``name`` in a verified folder; :class:`DamagedFileError` if the
     manifest does not list it (a file that appeared after the stage finished is not
-    trusted)."""
-    path = Path(folder) / name
-    if name not in man.get("files", {}):
-        raise DamagedFileError(path, "not listed in the stage's manifest")
-    return path
+    trusted). A file inside a sub-folder that the manifest lists by its sub-manifest is
+    checked against that one: the sub-manifest against its record here, then the
+    sub-folder's files against the sub-manifest (:func:`read_verified`)."""
+    folder = Path(folder)
+    path = folder / name
+    files = man.get("files", {})
+    if name in files:
+        return path
+    parts = name.split("/")
+    for i in range(len(parts) - 1, 0, -1):
+        sub = "/".join(parts[:i])
+        record = files.get(f"{sub}/{MANIFEST}")
+        if isinstance(record, dict) and record.get("sub_manifest"):
+            check_file(folder / sub / MANIFEST, record)
+            return check_listed(folder / sub, read_verified(folder / sub), "/".join(parts[i:]))
+    raise DamagedFileError(path, "not listed in the stage's manifest")
 
 
 __all__ = [

@@ -107,8 +107,8 @@ def write_bytes_atomic(path: Path, body: bytes, suffix: str = ".part") -> Path:
 
 def write_manifest(folder: Path, *, kind: str, config: Any, **extra: Any) -> Path:
     """Write ``manifest.json`` into ``folder``: kind, config, its hash, versions, time, extras,
-    and every other file of the folder with its size and SHA-256
-    (:func:`fxdelay.common.integrity.file_records`). Write it last: a stage is finished
+    and every other file of the folder with its size and SHA-256, a sub-folder with a
+    manifest of its own by that manifest (:func:`fxdelay.common.integrity.file_records`). Write it last: a stage is finished
     only when its manifest says so, and a loader checks the files against it."""
     from fxdelay.common.integrity import file_records
 
