@@ -9,7 +9,10 @@ Run from the repository root, after importing the series and the tick folder::
 
 Trains (or reuses) the default configuration's experts and DIDA runs under the
 linear model, replays the same tables under every model, and writes
-``<out>/fill_models.json`` with a manifest. Prints the tables in Markdown.
+``<out>/fill_models.json`` with a manifest. Prints the tables in Markdown. Its
+``pnl_two_days`` rows are :func:`fxdelay.backtest.fill_costs.compare_fill_models`'s
+(the layout of a report's ``fill_models.csv``: a ``line`` row per policy, then
+``minus_line_bp``, ``ci_low_bp``, ``ci_high_bp``, ``p_value`` per model).
 """
 
 from __future__ import annotations
@@ -23,7 +26,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from fxdelay.backtest.fill_costs import block_returns_bp, day_returns_bp
+from fxdelay.backtest.fill_costs import compare_fill_models, day_returns_bp
 from fxdelay.backtest.uncertainty import BootstrapConfig, paired_bootstrap
 from fxdelay.common.manifest import write_manifest
 from fxdelay.data import load_bars, load_ticks
@@ -41,6 +44,24 @@ from fxdelay.pipeline import Pipeline, RunConfig
 DAYS = ("2019-02-04", "2019-02-05")
 DELAYS = (0.0, 5.0, 10.0, 20.0, 30.0, 60.0)
 BRIDGE_SEEDS = tuple(range(10))
+
+
+class _DaySplice:
+    """The line market with day ``i`` taken from ``by_day[i]``: each tick day under the
+    calibration fitted on the other day, as one market for
+    :func:`~fxdelay.backtest.fill_costs.compare_fill_models` (which reads only
+    ``config``, ``steps`` and ``returns_and_costs``; days are independent rows)."""
+
+    def __init__(self, base, by_day: dict[int, object]) -> None:
+        self.config, self.steps = base.config, base.steps
+        self._base, self._by_day = base, by_day
+
+    def returns_and_costs(self, delay_s: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+        ret, cost = (np.array(x) for x in self._base.returns_and_costs(delay_s))
+        for i, m in self._by_day.items():
+            r, c = m.returns_and_costs(delay_s)
+            ret[i], cost[i] = r[i], c[i]
+        return ret, cost
 
 
 def error_table(bars, ticks: Ticks, cfg: MarketConfig, delay_s: float) -> pd.DataFrame:
@@ -144,41 +165,21 @@ def main() -> int:
         )
 
     day_ticks = {d: tick_frame.loc[d] for d in DAYS}
+    cross = {d: market("calibrated", ticks=day_ticks[o]) for d, o in (DAYS, DAYS[::-1])}
+    tick_days = pd.DatetimeIndex(pd.to_datetime(DAYS).tz_localize("UTC"))
+    sel = lin.days.get_indexer(tick_days)
     markets = {
-        "line": lin,
         "calibrated": market("calibrated"),
-        "calibrated (fit on the other day)": None,
+        "calibrated (fit on the other day)": _DaySplice(
+            lin, {int(i): cross[d] for i, d in zip(sel, DAYS, strict=True)}
+        ),
         "real ticks": market("fine"),
         **{f"bridge:{s}": market(f"bridge:{s}") for s in BRIDGE_SEEDS},
     }
-    cross = {d: market("calibrated", ticks=day_ticks[o]) for d, o in (DAYS, DAYS[::-1])}
-    sel = lin.days.get_indexer(pd.DatetimeIndex(pd.to_datetime(DAYS).tz_localize("UTC")))
     boot = BootstrapConfig(block_days=1, n_resamples=4999)
-    rows = []
-    for name, (table, delay) in policies.items():
-        ref = block_returns_bp(lin, table, delay, sel, 30)
-        for model, mk in markets.items():
-            if mk is None:  # each tick day under the calibration of the other day
-                blocks = np.concatenate(
-                    [
-                        block_returns_bp(cross[d], table, delay, sel[i : i + 1], 30)
-                        for i, d in enumerate(DAYS)
-                    ]
-                )
-            else:
-                blocks = block_returns_bp(mk, table, delay, sel, 30)
-            vs = paired_bootstrap(blocks, ref, boot, what=f"{model} - line")
-            rows.append(
-                {
-                    "policy": name,
-                    "model": model,
-                    "return_bp": float(blocks.sum()),
-                    "minus_line_bp": vs.estimate,
-                    "minus_line_ci": [vs.low, vs.high],
-                    "minus_line_p": vs.p_value,
-                }
-            )
-    pnl = pd.DataFrame(rows)
+    # the library's table: a line row per policy, then each model against the line in
+    # half-hour blocks of the two tick days (10-h sessions: 30 divides 600 steps)
+    pnl = compare_fill_models(lin, markets, policies, boot, days=tick_days)
 
     # the 2019 latency curve: the naive expert (and DIDA at 10 s) under line and calibrated
     curve = []
