@@ -182,6 +182,19 @@ def test_load_or_build_without_a_builder_is_one_sentence(tmp_path):
     assert "manifest.json is damaged" in msg and msg.endswith("retrain it") and "\n" not in msg
 
 
+def _held_elsewhere(folder) -> bool:
+    """Whether the stage's flock is held: a second open file description (what a second
+    process sees) cannot take it without waiting. Closing it lets go of what it took."""
+    fd = os.open(lock_path(folder), os.O_RDWR)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return True
+    finally:
+        os.close(fd)
+    return False
+
+
 def test_load_or_build_rebuild_builds_a_whole_stage_under_its_lock(tmp_path):
     """``rebuild`` (``--force``): the whole stage is neither verified nor loaded but built,
     while the stage's flock is held (a second open file description cannot take it)."""
@@ -189,12 +202,7 @@ def test_load_or_build_rebuild_builds_a_whole_stage_under_its_lock(tmp_path):
     said: list[str] = []
 
     def build():
-        fd = os.open(lock_path(folder), os.O_RDWR)
-        try:
-            with pytest.raises(BlockingIOError):
-                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        finally:
-            os.close(fd)
+        assert _held_elsewhere(folder)
         return "built"
 
     def load(f, m):
@@ -219,17 +227,8 @@ def test_a_held_lock_makes_another_holder_wait(tmp_path):
     (what a second process sees), and gets it as soon as the first lets go."""
     folder = tmp_path / "s"
     with stage_lock(folder):
-        fd = os.open(lock_path(folder), os.O_RDWR)
-        try:
-            with pytest.raises(BlockingIOError):
-                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        finally:
-            os.close(fd)
-    fd = os.open(lock_path(folder), os.O_RDWR)
-    try:
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    finally:
-        os.close(fd)
+        assert _held_elsewhere(folder)
+    assert not _held_elsewhere(folder)
 
 
 def test_manifest_is_written_last_and_json(tmp_path):
