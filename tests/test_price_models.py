@@ -7,16 +7,21 @@ import pandas as pd
 import pytest
 from market_helpers import bars_frame
 
-from fxdelay.common.errors import ConfigError
+from fxdelay.common.errors import ConfigError, DataError
 from fxdelay.data import load_bars, load_ticks
 from fxdelay.market import PRICE_MODELS, MarketConfig, Ticks, build_market
 from fxdelay.market.grid import MinuteGrid
 from fxdelay.market.prices import (
+    KNOTS,
     BridgePriceModel,
+    CalibratedPriceModel,
+    FinePriceModel,
     LinearPriceModel,
     calibrate,
+    make_price_model,
     parse_price_model,
     session_minutes,
+    standard_bridges,
     tick_day_grid,
     tick_targets,
 )
@@ -143,3 +148,153 @@ def test_bridge_on_a_flat_market_is_flat():
         price_model="bridge", session_start="07:00", session_end="07:03", window=3, spread=0.0
     )
     assert build_market(cfg, bars=bars).fill_bid()[0, 0] == pytest.approx(1.1)
+
+
+# ----------------------------------------------------------------- pinned by hand (issue 14)
+# Each test below kills survivors of the mutation run (see /work/notes/s2/wt-d.md).
+
+
+def test_ticks_accept_one_tick_duplicate_times_and_prices_below_one():
+    one = Ticks(np.array([5], np.int64), np.array([1.1]))  # a single tick is data
+    px, ok = one.at(np.array([4, 5, 6], np.int64))
+    assert ok.tolist() == [False, True, True]  # none before the first tick; the first is used
+    np.testing.assert_array_equal(px[1:], [1.1, 1.1])
+    assert np.isnan(px[0])
+    # two ticks in one nanosecond (a millisecond feed does that): the later one is the last
+    dup = Ticks(np.array([0, 0, 10**9], np.int64), np.array([1.1, 1.2, 1.3]))
+    assert dup.at(np.array([0], np.int64))[0].tolist() == [1.2]
+    # EURGBP trades near 0.85: a positive price below one is a price
+    assert Ticks(np.array([0], np.int64), np.array([0.85])).at(np.array([1], np.int64))[0] == 0.85
+
+
+@pytest.mark.parametrize(
+    "times, bids, message",
+    [
+        ([1, 0], [1.1, 1.1], "fine price data timestamps must be sorted ascending"),
+        ([0, 1], [1.1, 0.0], "fine price data contain non-finite or non-positive prices"),
+        ([0, 1], [1.1, np.nan], "fine price data contain non-finite or non-positive prices"),
+        ([], [], "fine price data must be non-empty with one price per timestamp"),
+    ],
+)
+def test_bad_ticks_are_one_clear_sentence(times, bids, message):
+    with pytest.raises(DataError, match=f"^{message}$"):
+        Ticks(np.array(times, np.int64), np.array(bids, np.float64))
+
+
+def test_fine_model_never_reads_a_tick_after_the_fill_instant():
+    grid = MinuteGrid(0, *(np.full(3, 1.0) for _ in range(4)), None, np.ones(3, bool))
+    # a tick 5 ns after 00:00:10 is in the future of a fill at 00:00:10
+    later = FinePriceModel(np.array([0, 10 * 10**9 + 5], np.int64), np.array([1.1, 1.2]))
+    assert later.bid_series(grid, 10.0, "fill")[0] == 1.1
+    at = FinePriceModel(np.array([0, 10 * 10**9], np.int64), np.array([1.1, 1.2]))
+    assert at.bid_series(grid, 10.0, "fill")[0] == 1.2  # one exactly at the instant is known
+
+
+def test_make_price_model_from_a_fine_model_and_its_refusals():
+    fine = FinePriceModel(np.array([0, 10**9], np.int64), np.array([1.1, 1.2]))
+    m = make_price_model("fine", fine)
+    assert isinstance(m, FinePriceModel)
+    assert m.times_ns.tolist() == [0, 10**9] and m.bids.tolist() == [1.1, 1.2]
+    with pytest.raises(ConfigError, match="^price model 'fine' needs second or tick prices "):
+        make_price_model("fine")
+    with pytest.raises(
+        ConfigError, match="^price model 'calibrated' is fitted on ticks, and the store holds none"
+    ):
+        make_price_model("calibrated")
+    with pytest.raises(ConfigError, match=r"\(bridge:SEED for another bridge seed\)$"):
+        parse_price_model("cubic")
+    # "bridge" is "bridge:0"
+    assert parse_price_model("bridge")[1] == 0
+    assert make_price_model("bridge").seed == 0
+
+
+def test_standard_bridges_are_float32_pinned_with_variance_f_one_minus_f():
+    b = standard_bridges(20_000, seed=0)
+    assert b.shape == (20_000, KNOTS + 1) and b.dtype == np.float32  # as documented
+    assert not b[:, 0].any() and np.abs(b[:, -1]).max() < 1e-6  # zero at both ends
+    f = np.arange(KNOTS + 1) / KNOTS
+    np.testing.assert_allclose(b.var(axis=0)[1:-1], (f * (1 - f))[1:-1], rtol=0.05)
+
+
+def _line_grid(n: int, seed: int = 0):
+    """``n`` minutes of bars and one tick a second on each bar's straight line from its
+    open to its close; highs and lows drawn independently (so both features vary)."""
+    rng = np.random.default_rng(seed)
+    o = 1.1 + rng.normal(0, 3e-4, n)
+    c = o + rng.normal(0, 3e-4, n)
+    h = np.maximum(o, c) + rng.uniform(0, 2e-4, n)
+    lo = np.minimum(o, c) - rng.uniform(0, 2e-4, n)
+    grid = MinuteGrid(0, o, h, lo, c, None, np.ones(n, bool))
+    s = np.arange(60)
+    times = (np.arange(n)[:, None] * 60 + s[None, :]) * 10**9
+    bids = o[:, None] + (c - o)[:, None] * s[None, :] / 60
+    return grid, Ticks(times.ravel().astype(np.int64), bids.ravel())
+
+
+def test_calibration_on_ticks_along_the_line_finds_the_line_from_30_minutes():
+    """Ticks on the open-close line: the fit at knot k must be (k / 12, 0) exactly; 30
+    minutes with ticks are enough, 29 are not."""
+    grid, ticks = _line_grid(30)
+    model = CalibratedPriceModel.fit(grid, ticks, np.arange(30))
+    np.testing.assert_allclose(model.coef[:, 0], np.arange(KNOTS + 1) / KNOTS, atol=1e-9)
+    np.testing.assert_allclose(model.coef[:, 1], 0.0, atol=1e-9)
+    assert model.minutes == 30
+    with pytest.raises(DataError, match="^only 29 minutes with ticks to calibrate the fill"):
+        CalibratedPriceModel.fit(grid, ticks, np.arange(29))
+
+
+def test_calibrated_coefficients_between_knots_and_its_manifest():
+    coef = np.stack([np.arange(KNOTS + 1) / KNOTS, np.zeros(KNOTS + 1)], axis=1)
+    coef[1, 1], coef[2, 1] = 0.12346, 0.5
+    model = CalibratedPriceModel(coef=coef, fitted_on=("2019-02-04",), minutes=600)
+    # 7.5 s is half-way between the knots at 5 s and 10 s
+    np.testing.assert_allclose(model.coef_at(7.5 / 60), [1.5 / 12, (0.12346 + 0.5) / 2])
+    assert model.describe() == {
+        "name": "calibrated",
+        "fitted_on": ["2019-02-04"],
+        "minutes": 600,
+        "knots_s": [0.0, 5.0, 10.0, 15.0, 20.0, 25.0, 30.0, 35.0, 40.0, 45.0, 50.0, 55.0, 60.0],
+        "coef_close_minus_open": [
+            0.0,
+            0.0833,
+            0.1667,
+            0.25,
+            0.3333,
+            0.4167,
+            0.5,
+            0.5833,
+            0.6667,
+            0.75,
+            0.8333,
+            0.9167,
+            1.0,
+        ],  # fmt: skip
+        "coef_high_plus_low_minus_2open": [0.0, 0.1235, 0.5] + [0.0] * 10,
+    }
+
+
+def test_tick_days_and_their_session_minutes_from_midnight():
+    """Ticks from 23:59:30 on 1 January 2019 to 2 January: the grid spans both UTC days;
+    a session 00:00-00:05 of the tick days holds 2 January's first five minutes (its
+    midnight minute included, also when 2 January is the first tick day)."""
+    bars = bars_frame(np.full(10, 1.1), np.full(10, 1.1), start="2019-01-02 00:00")
+    t = pd.DatetimeIndex(["2019-01-01 23:59:30", "2019-01-02 00:00:30", "2019-01-02 00:07"])
+    ticks = Ticks(t.as_unit("ns").asi8, np.full(3, 1.1))
+    grid = tick_day_grid(bars, ticks)
+    assert grid.start_ns == pd.Timestamp("2019-01-01", tz="UTC").value and len(grid) == 2 * 1440
+    assert session_minutes(grid, ticks, 0, 5).tolist() == [1440, 1441, 1442, 1443, 1444]
+    # ticks on 2 January only: its grid starts at its midnight, which belongs to it
+    jan2 = Ticks(t[1:].as_unit("ns").asi8, np.full(2, 1.1))
+    grid = tick_day_grid(bars, jan2)
+    assert grid.start_ns == pd.Timestamp("2019-01-02", tz="UTC").value
+    assert session_minutes(grid, jan2, 0, 5).tolist() == [0, 1, 2, 3, 4]
+    assert session_minutes(grid, jan2, 0, 5, day="2019-01-02").tolist() == [0, 1, 2, 3, 4]
+
+
+def test_calibrate_refuses_a_session_without_bars():
+    bars = bars_frame(np.full(20, 1.1), np.full(20, 1.1))  # 06:55-07:14
+    ticks = Ticks(np.array([pd.Timestamp("2019-01-02 12:00", tz="UTC").value]), np.array([1.1]))
+    with pytest.raises(
+        DataError, match="^no minute bars on the tick days to calibrate the fill model on$"
+    ):
+        calibrate(bars, ticks, 600, 660)
