@@ -4,6 +4,8 @@
 #
 #   bash scripts/mutation.sh              # mutate every core module, then print the scores
 #   bash scripts/mutation.sh 'fxdelay.backtest.engine*'   # only these mutants (mutmut names)
+#   SAMPLE=100 bash scripts/mutation.sh   # a seeded sample of 100 mutants per module
+#                                         # (the same names on every run; ~15 min)
 #   JOBS=1 bash scripts/mutation.sh       # mutants judged at once (default: all cores)
 #
 # Results stay in ./mutants (mutmut resumes there: a rerun judges only what is new or
@@ -33,5 +35,17 @@ fi
 export FXDELAY_TEST_STORE=$store OMP_WAIT_POLICY=passive OMP_NUM_THREADS=1
 export FXDELAY_EXPERTS=${FXDELAY_EXPERTS:-$FXDELAY_SHARED/experts}  # the zoo agents
 unset PYTHONPATH  # the mutated copy, not this tree, must be imported
-mutmut run --max-children "${JOBS:-$(nproc)}" "$@"
-python scripts/mutation_report.py
+jobs=${JOBS:-$(nproc)}
+if [ -n "${SAMPLE:-}" ]; then
+    # mutmut names its mutants while generating them: a first run judging a handful (the
+    # first mutant of each engine function) writes every name, then the sample is drawn
+    [ -f mutants/fxdelay/backtest/engine.py.meta ] ||
+        mutmut run --max-children "$jobs" 'fxdelay.backtest.engine.x_*__mutmut_1'
+    mkdir -p reports/mutation
+    python scripts/mutation_report.py --sample "$SAMPLE" > reports/mutation/sample.txt
+    mutmut run --max-children "$jobs" $(cat reports/mutation/sample.txt)
+    python scripts/mutation_report.py --names reports/mutation/sample.txt
+else
+    mutmut run --max-children "$jobs" "$@"
+    python scripts/mutation_report.py
+fi
