@@ -137,6 +137,9 @@ def bench_train(env_id: str, seed: int, use_compile: bool) -> dict[str, dict[str
             held_out = algo.buffer.state_dict()
             algo.buffer.load_state_dict(train_buffer)
             algo.optimizer = algo.make_optimizer(cfg.learning_rate)
+            # the minibatch indices of the batch-256 variant (same generator, same draw),
+            # so the two differ only in the optimiser kernel and where inputs are scaled
+            algo.gen = torch.Generator().manual_seed(0)
             secs = algo.train()[1]
             algo.buffer.load_state_dict(held_out)
         else:
