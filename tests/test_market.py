@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -210,3 +212,108 @@ def test_missing_year_and_empty_session(eurusd_store):
     )  # a Saturday
     with pytest.raises(DataError, match="contains no bars"):
         build_market(MarketConfig(), bars=weekend_only)
+
+
+# ----------------------------------------------------------------- pinned by hand (issue 14)
+# Each test below kills survivors of the mutation run (see /work/notes/s2/wt-d.md).
+
+
+def _tiny(**kw) -> MarketConfig:
+    return MarketConfig(**{"session_start": "07:00", "session_end": "07:03", "window": 3, **kw})
+
+
+def test_build_market_refusals_are_one_clear_sentence(eurusd_store, tmp_path):
+    with pytest.raises(
+        ConfigError, match="^build_market needs years, or a bars frame to take them from$"
+    ):
+        build_market(MarketConfig())
+    held = re.escape(
+        "no EURUSD bars for 2021 in the store (it holds 2016-2019); "  # the fixture's import
+        "import them with `fxdelay data import PATH...`"
+    )
+    with pytest.raises(DataError, match=f"^{held}$"):
+        build_market(MarketConfig(), 2021, data_dir=eurusd_store)
+    with pytest.raises(DataError, match=re.escape("in the store (it is empty); import them")):
+        build_market(MarketConfig(), 2019, data_dir=tmp_path)
+    bars = bars_frame(np.full(20, 1.1), np.full(20, 1.1))  # 2019-01-02
+    with pytest.raises(DataError, match=r"^no EURUSD bars in \[2020\]$"):
+        build_market(_tiny(), 2020, bars=bars)
+    with pytest.raises(
+        ConfigError,
+        match="^price model 'fine' needs ticks and the store holds none for EURUSD: import "
+        "Dukascopy .bi5 files",
+    ):
+        build_market(_tiny(price_model="fine"), bars=bars, data_dir=tmp_path)
+
+
+def test_fine_ticks_come_from_the_markets_own_period(tick_store):
+    """The store's ticks are from February 2019: a 2020 market's period, 29 December 2019 to
+    4 January 2021, holds none of them, although it overlaps the year 2019."""
+    bars2020 = bars_frame(np.full(20, 1.1), np.full(20, 1.1), start="2020-01-02 06:55")
+    with pytest.raises(
+        ConfigError,
+        match=r"has none between 2019-12-29 and 2021-01-04 \(it holds ticks for 2019\)$",
+    ):
+        build_market(_tiny(price_model="fine"), bars=bars2020, data_dir=tick_store)
+
+
+def test_calibrated_market_reads_the_bars_of_its_own_symbol(eurusd_ticks, tmp_path):
+    """The tick files imported as GBPUSD (a store with no EURUSD at all): the calibrated
+    model is fitted on GBPUSD's bars of the two tick days, 600 session minutes each."""
+    import shutil
+
+    from fxdelay.data import import_files
+
+    shutil.copytree(eurusd_ticks / "EURUSD", tmp_path / "raw" / "GBPUSD")
+    import_files([tmp_path / "raw"], symbol="GBPUSD", data_dir=tmp_path / "store")
+    cfg = MarketConfig(symbol="GBPUSD", price_model="calibrated")
+    m = build_market(cfg, 2019, data_dir=tmp_path / "store")
+    assert m.price_model.fitted_on == ("2019-02-04", "2019-02-05")
+    assert m.price_model.minutes == 1200
+
+
+def test_bars_cover_ticks_from_the_first_tick_to_a_minute_before_the_last():
+    from fxdelay.market.market import _covers
+    from fxdelay.market.prices import Ticks
+
+    def ticks(*hms):
+        t = pd.DatetimeIndex([f"2019-01-02 {x}" for x in hms], tz="UTC").as_unit("ns")
+        return Ticks(t.asi8, np.full(len(hms), 1.1))
+
+    def bars(first, last):
+        idx = pd.date_range(f"2019-01-02 {first}", f"2019-01-02 {last}", freq="min", tz="UTC")
+        return pd.DataFrame({"close": 1.1}, index=idx)
+
+    spread_out = ticks("07:00:30", "07:01:30", "07:10:00")
+    assert _covers(bars("07:00", "07:09"), spread_out)  # the last bar holds 07:09-07:10
+    assert not _covers(bars("07:01", "07:10"), spread_out)  # starts after the first tick
+    assert not _covers(bars("07:00", "07:05"), spread_out)  # ends long before the last
+    assert not _covers(bars("07:00", "07:08"), spread_out)
+    assert not _covers(bars("07:00", "07:00").iloc[:0], spread_out)
+
+
+def test_a_state_window_longer_than_the_context_is_refused():
+    """The grid starts three days before the year, on 29 December 2018 at 00:00: the
+    decision at 07:00 on 2 January 2019 is its minute 4 * 1440 + 420 = 6180, so a
+    6181-minute window (minutes 0-6180) fits and a 6182-minute one would reach before
+    the grid's start (and wrap around to its end)."""
+    bars = bars_frame(np.full(20, 1.1), np.full(20, 1.1))
+    fits = build_market(_tiny(window=6181, state="lags"), bars=bars)
+    assert fits.decision_idx[0, 0] == 6180
+    assert fits.agent_features().shape == (1, 3, 6182)
+    m = build_market(_tiny(window=6182, state="lags"), bars=bars)
+    with pytest.raises(DataError, match="^the minute grid starts too late for the state window$"):
+        m.agent_features()
+
+
+def test_fills_and_costs_at_another_delay_take_that_delays_spread():
+    """Flat bid 1.1, spread column (1 + k) * 0.1 pip on bar k (06:55 = bar 0); built at a
+    10-s delay. At 70 s the decision of 07:00 (bar 5) fills in bar 6: spread 0.7 pip."""
+    bars = bars_frame(np.full(20, 1.1), np.full(20, 1.1), spread=(1 + np.arange(20)) * 1e-5)
+    m = build_market(_tiny(spread="data", delay_s=10.0), bars=bars)
+    assert m.fill_mid()[0, 0] == pytest.approx(1.1 + 6e-5 / 2, abs=1e-12)
+    assert m.fill_mid(70.0)[0, 0] == pytest.approx(1.1 + 7e-5 / 2, abs=1e-12)
+    _, cost = m.returns_and_costs(70.0)
+    assert cost[0, 0] == pytest.approx((7e-5 / 2) / (1.1 + 7e-5 / 2), rel=1e-12)
+    _, cost10 = m.returns_and_costs()
+    assert cost10[0, 0] == pytest.approx((6e-5 / 2) / (1.1 + 6e-5 / 2), rel=1e-12)
