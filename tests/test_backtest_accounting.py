@@ -7,6 +7,7 @@ import pytest
 from market_helpers import constant_market, ramp_market
 
 from fxdelay.backtest import reference_actions, rollout, run_backtest
+from fxdelay.backtest.engine import flat_history
 from fxdelay.common.errors import ConfigError
 
 PRICE, SPREAD = 1.1, 1e-4
@@ -171,3 +172,63 @@ def test_parquet_holds_the_hand_worked_pnl_of_a_policy_still_short_at_the_close(
     short_pnl = -6e-4 / 1.10371 - 1e-5 / 1.10371 - 6e-4 / 1.10431 - 1e-5 / 1.10491
     np.testing.assert_allclose(t["pnl_pct"], [100 * long_pnl, 100 * short_pnl], rtol=1e-9)
     np.testing.assert_allclose(t["holding_min"], [1.0, 2.0])
+
+
+# ----------------------------------------------------------------- pinned by hand (issue 14)
+# Each test below kills survivors of the mutation run (see /work/notes/s2/wt-d.md).
+
+
+def test_flat_history_is_an_integer_index():
+    # (1, 1, ..., 1) in base 3: 1, 1 + 3, 1 + 3 + 9
+    assert [flat_history(n) for n in (1, 2, 3)] == [1, 4, 13]
+    assert np.arange(27)[flat_history(3)] == 13  # usable as an index
+
+
+def test_rollout_defaults_to_one_pending_action_and_names_a_bad_shape():
+    table = np.zeros((1, 4, 3), dtype=np.int8)
+    table[..., 1], table[..., 2] = 1, -1  # from flat go long, from long go short, ...
+    assert rollout(table)[0].tolist() == [[1, -1, 0, 1]]
+    with pytest.raises(
+        ConfigError, match=r"^a policy table needs shape \(days, steps, 3\), got \(1, 4, 2\)$"
+    ):
+        rollout(np.zeros((1, 4, 2), np.int8))
+
+
+def test_a_table_of_three_pending_actions_is_rolled_out():
+    """27 histories: long when the last three actions were flat (history 1 + 3 + 9 = 13),
+    flat otherwise. From flat: long, then three flats, then long again."""
+    m = constant_market()
+    table = np.zeros((1, 5, 27), np.int8)
+    table[..., 13] = 1
+    r = run_backtest(m, table)
+    assert r.frame["position"].tolist() == [1, 0, 0, 0, 1]
+
+
+def test_refused_policies_are_one_clear_sentence():
+    m = constant_market()
+    with pytest.raises(
+        ConfigError, match="^the action table has 2 days x 5 steps, but the market has 1 x 5$"
+    ):
+        run_backtest(m, np.zeros((2, 5), np.int8))
+    with pytest.raises(
+        ConfigError, match=r"^actions must be -1 \(short\), 0 \(flat\) or \+1 \(long\)$"
+    ):
+        run_backtest(m, np.full((1, 5), 2, np.int8))
+
+
+def test_result_names_its_index_series_and_delay(tmp_path):
+    import pandas as pd
+
+    m = constant_market()
+    r = run_backtest(m, actions(1, 0, 0, 0, 0), delay_s=0.0)
+    assert r.frame.index.name == "time"
+    assert r.frame.attrs["delay_s"] == 0.0
+    assert r.daily.name == "return_pct"
+    assert r.meta["delay_s"] == 0.0 and r.meta["years"] == [2019]
+    assert r.meta["config"] is m.config
+    # the parquet goes into folders that do not exist yet, its index a "time" column
+    path = r.to_parquet(tmp_path / "a" / "b" / "minutes.parquet")
+    back = pd.read_parquet(path)
+    assert back.index.name == "time"
+    assert back.index[0] == pd.Timestamp("2019-01-02 07:00", tz="UTC")
+    assert back["position"].tolist() == [1, 0, 0, 0, 0]

@@ -137,3 +137,38 @@ def test_a_dida_run_learns_the_labels_on_the_undelayed_state(tmp_path, delay_s, 
     assert acts.tolist() == [path]
     assert run.scores[0]["buffer_rows"] == 4
     assert run.scores[0]["validation_agreement_expert_path"] == pytest.approx(1.0)
+
+
+class LongPreference(QModel):
+    """``Q~(s, .) = (0, 0, 0.2)``: going long is worth 0.2 (in units of 1e-4 of the
+    invested amount), whatever the state, so only the cost of trading decides."""
+
+    def __init__(self) -> None:
+        self.reward_scale = 1e4
+        self.boosters = []
+
+    def q_tilde(self, features: np.ndarray) -> np.ndarray:
+        return np.broadcast_to(np.array([0.0, 0.0, 0.2]), (*features.shape[:-1], 3))
+
+
+def test_labels_at_another_delay_pay_that_delays_spread():
+    """Flat bid 1.1, a spread of 1 pip on even bars (06:55 = bar 0) and none on odd ones;
+    the market is built at 10 s. At 70 s decision j (bar 5 + j) fills in bar 6 + j: a
+    cost of 0.5 pip / 1.1 = 0.45 (scaled) at j = 0, 2, where long is worth 0.2 - 0.45
+    from flat and 0.2 - 0.9 from short (so each holds), and no cost at j = 1, 3 (long)."""
+    k = np.arange(12)
+    bars = bars_frame(np.full(12, 1.1), np.full(12, 1.1), spread=np.where(k % 2 == 0, 1e-4, 0.0))
+    cfg = MarketConfig(
+        spread="data",
+        delay_s=10.0,
+        session_start="07:00",
+        session_end="07:04",
+        window=3,
+        state="lags",
+    )
+    m = build_market(cfg, bars=bars)
+    expert = Expert(LongPreference(), ExpertConfig(market=m.config), seed=0, iteration=1)
+    hold, long = [-1, 0, 1], [1, 1, 1]
+    assert expert.label_table(m, delay_s=70.0).tolist() == [[hold, long, hold, long]]
+    # at the market's own 10 s the costs fall on the other decisions
+    assert expert.label_table(m).tolist() == [[long, hold, long, hold]]
