@@ -6,7 +6,14 @@ import numpy as np
 import pytest
 import xgboost as xgb
 
-from fxdelay.learning.fqi import ACTION_VALUES, FQIConfig, XGBParams, fit_fqi, greedy_from_q
+from fxdelay.learning.fqi import (
+    ACTION_VALUES,
+    FQIConfig,
+    FQIResult,
+    XGBParams,
+    fit_fqi,
+    greedy_from_q,
+)
 
 # Exact cell means: deep trees, step 1, no shrinkage or sampling; extra rounds fit what a
 # greedy first tree could not split (interactions of position and action).
@@ -176,3 +183,108 @@ def test_bad_fqi_config():
         FQIConfig(gamma=1.5)
     with pytest.raises(ConfigError):
         FQIConfig(iterations=0)
+
+
+# -- mutation survivors (issue 14): settings reach XGBoost, scores, resuming, errors ---------
+
+SMALL = XGBParams(
+    n_estimators=3,
+    max_depth=3,
+    learning_rate=0.3,
+    min_child_weight=1.0,
+    subsample=0.7,
+    colsample_bytree=0.6,
+    nthread=1,
+    max_bin=16,
+)
+
+
+def _train_param(booster: xgb.Booster) -> tuple[dict, dict, str]:
+    import json
+
+    learner = json.loads(booster.save_config())["learner"]
+    gb = learner["gradient_booster"]
+    return gb["tree_train_param"], learner["generic_param"], gb["gbtree_train_param"]["tree_method"]
+
+
+def test_fit_fqi_hands_its_settings_to_xgboost():
+    """What XGBoost records it trained with: the XGBParams, and seed 0 by default."""
+    feats, ret, cost = simulate(300, seed=2)
+    res = fit_fqi(feats, ret, cost, FQIConfig(iterations=1, xgb=SMALL))
+    for b in res.models[0].boosters:
+        tree, generic, method = _train_param(b)
+        assert float(tree["subsample"]) == pytest.approx(0.7)
+        assert float(tree["colsample_bytree"]) == pytest.approx(0.6)
+        assert float(tree["eta"]) == pytest.approx(0.3)
+        assert int(tree["max_depth"]) == 3 and int(tree["max_bin"]) == 16
+        assert int(generic["nthread"]) == 1 and int(generic["seed"]) == 0
+        assert method == "hist"
+        assert b.num_boosted_rounds() == 3
+
+
+def test_fit_fqi_reports_each_score_and_resumes_identically():
+    feats, ret, cost = simulate(400, seed=3)
+    cfg = FQIConfig(iterations=3, xgb=SMALL)
+    calls = []
+
+    def score(k, model):
+        return 10.0 * k + 0.5
+
+    full = fit_fqi(
+        feats, ret, cost, cfg, seed=1, score=score, progress=lambda k, s: calls.append((k, s))
+    )
+    assert full.scores == [10.5, 20.5, 30.5]
+    assert calls == [(1, 10.5), (2, 20.5), (3, 30.5)]
+    assert full.best_iteration == 3
+    assert all(
+        np.isnan(s) for s in fit_fqi(feats, ret, cost, FQIConfig(iterations=1, xgb=SMALL)).scores
+    )
+    # the Q model applies the configured scale: greedy on Q~ minus the cost in basis points
+    m = full.models[0]
+    assert m.reward_scale == 1e4
+    want = greedy_from_q(m.q_tilde(feats), cost[:, :-1] * 1e4)
+    assert np.array_equal(m.greedy_table(feats, cost[:, :-1]), want)
+    # resumed after iteration 1: the same scores, byte-identical boosters
+    calls.clear()
+    again = fit_fqi(
+        feats,
+        ret,
+        cost,
+        cfg,
+        seed=1,
+        score=score,
+        progress=lambda k, s: calls.append((k, s)),
+        start=FQIResult(full.models[:1], full.scores[:1]),
+    )
+    assert again.scores == full.scores and calls == [(2, 20.5), (3, 30.5)]
+    for ma, mb in zip(full.models, again.models, strict=True):
+        assert [b.save_raw() for b in ma.boosters] == [b.save_raw() for b in mb.boosters]
+
+
+def test_greedy_from_q_by_hand():
+    """Q~ = (1, 0, 2) bp, cost 0.6 bp per unit traded: from short, hold (1 > 0.8 > -0.6);
+    from flat, long (1.4); from long, hold (2). Q~ = (0, 0, 1), cost 0.5: from short, -1 and
+    +1 tie at 0: the one that trades least (hold). All equal, no cost: hold, flat, hold."""
+    q = np.array([[1.0, 0.0, 2.0], [0.0, 0.0, 1.0], [0.0, 0.0, 0.0]])
+    got = greedy_from_q(q, np.array([0.6, 0.5, 0.0]))
+    assert got.dtype == np.int8
+    assert got.tolist() == [[-1, 1, 1], [-1, 1, 1], [-1, 0, 1]]
+
+
+def test_fqi_errors_say_what_is_wrong():
+    from fxdelay.common.errors import ConfigError
+    from fxdelay.learning.fqi import QModel
+
+    assert FQIConfig(gamma=1.0).gamma == 1.0 and FQIConfig(gamma=0.0).gamma == 0.0
+    with pytest.raises(ConfigError, match=r"^gamma must lie in \[0, 1\], got 1.5$"):
+        FQIConfig(gamma=1.5)
+    with pytest.raises(ConfigError, match=r"^FQI needs at least one iteration$"):
+        FQIConfig(iterations=0)
+    with pytest.raises(ConfigError, match=r"^a Q model needs one booster per action \(3\)$"):
+        QModel([], 1e4)
+    feats, ret, cost = simulate(10)
+    for r, c in ((ret, cost[:, :-1]), (ret[:, :-1], cost)):
+        with pytest.raises(
+            ConfigError, match=r"^features, returns and costs do not describe the same minutes$"
+        ):
+            fit_fqi(feats, r, c, FQIConfig(iterations=1, xgb=SMALL))
