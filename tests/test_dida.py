@@ -417,3 +417,175 @@ def test_incremental_margins_equal_a_full_prediction():
     block = FeatureBlock(feats, 1)
     final.table(block)
     assert np.array_equal(final.at_iteration(1).table(block), got[0])
+
+
+# -- mutation survivors (issue 14): histories, the mixture, agreement, resuming, config -------
+
+
+def plain_mixture_path(expert_t, imitator_t, use_expert, n_pending):
+    """(day, minute, history) cells visited when each step follows the expert where
+    ``use_expert[d, j]`` else the imitator. The history of the last actions
+    (a_{j-1}, ..., a_{j-n}) is the base-3 number of (a + 1), a_{j-1} most significant."""
+    cells = []
+    for d in range(expert_t.shape[0]):
+        last = [0] * n_pending  # a session starts flat
+        for j in range(expert_t.shape[1]):
+            h = sum((a + 1) * 3 ** (n_pending - 1 - i) for i, a in enumerate(last))
+            cells.append((d, j, h))
+            table = expert_t if use_expert[d, j] else imitator_t
+            last = [int(table[d, j, h]), *last[:-1]]
+    return cells
+
+
+def _counts(cells, shape):
+    out = np.zeros(shape, dtype=np.int64)
+    for c in cells:
+        out[c] += 1
+    return out
+
+
+def test_histories_for_three_pending_actions():
+    t3 = np.array([-1, 0, 1], np.int8)[None, None, :]
+    t27 = expand_to_histories(t3, 3)
+    assert t27.shape == (1, 1, 27)
+    assert t27[0, 0].tolist() == [-1] * 9 + [0] * 9 + [1] * 9  # the newest action: h // 9
+
+
+def test_imitation_agreement_by_hand():
+    """The expert from flat: j0 h1 -> +1, j1 h2 -> +1, j2 h2 -> 0; the table agrees at j1
+    and j2 of that path (2/3). The table's own path: j0 h1 -> -1, j1 h0 -> -1, j2 h0 -> -1;
+    the expert agrees only at j2 (1/3)."""
+    from fxdelay.learning.dida import imitation_agreement
+
+    labels = np.array([[[-1, 1, 1], [0, 1, 1], [-1, -1, 0]]], np.int8)
+    table = np.array([[[-1, -1, 1], [-1, 0, 1], [-1, 0, 0]]], np.int8)
+    got = imitation_agreement(table, labels, 1)
+    assert got == {"agreement_expert_path": pytest.approx(2 / 3), "agreement_own_path": 1 / 3}
+
+
+def test_sample_rollout_mixes_the_policies_step_by_step():
+    from fxdelay.learning.dida import sample_rollout
+
+    rng = np.random.default_rng(11)
+    expert_t = rng.integers(-1, 2, (3, 8, 9)).astype(np.int8)
+    imitator_t = rng.integers(-1, 2, (3, 8, 9)).astype(np.int8)
+    use = np.random.default_rng(7).random((3, 8)) < 0.4  # one draw per (day, minute)
+    acts, hist = sample_rollout(expert_t, imitator_t, 0.4, 2, np.random.default_rng(7))
+    cells = plain_mixture_path(expert_t, imitator_t, use, 2)
+    assert [(d, j, int(hist[d, j])) for d in range(3) for j in range(8)] == cells
+    want = [int((expert_t if use[d, j] else imitator_t)[d, j, h]) for d, j, h in cells]
+    assert acts.ravel().tolist() == want
+    assert 0 < use.sum() < use.size  # both policies were followed somewhere
+
+
+def test_sample_rollout_pure_policies_draw_nothing():
+    """beta = 1 (or no imitator yet) is the expert's rollout, beta = 0 the imitator's;
+    neither consumes the generator, whose state DIDA's checkpoints carry."""
+    from fxdelay.learning.dida import sample_rollout
+
+    rng = np.random.default_rng(12)
+    expert_t = rng.integers(-1, 2, (2, 10, 3)).astype(np.int8)
+    imitator_t = rng.integers(-1, 2, (2, 10, 3)).astype(np.int8)
+    ones, zeros = np.ones((2, 10), bool), np.zeros((2, 10), bool)
+    for imit, beta, use in (
+        (imitator_t, 1.0, ones),
+        (imitator_t, 1.5, ones),
+        (None, 0.5, ones),
+        (imitator_t, 0.0, zeros),
+    ):
+        g = np.random.default_rng(3)
+        before = g.bit_generator.state
+        _, hist = sample_rollout(expert_t, imit, beta, 1, g)
+        cells = plain_mixture_path(expert_t, imitator_t, use, 1)
+        assert [(d, j, int(hist[d, j])) for d in range(2) for j in range(10)] == cells, beta
+        assert g.bit_generator.state == before, beta
+
+
+def _copy_state(s):
+    import copy
+
+    from fxdelay.learning.dida import DIDAState
+
+    return DIDAState(s.iteration, s.weights.copy(), copy.deepcopy(s.rng_state), s.imitator, s.model)
+
+
+def test_dida_mixture_iteration_is_seeded_and_a_resumed_run_continues_it(monkeypatch):
+    """Linear betas (1, 0.5, 0) with scripted imitator tables T1, T2, T3. By a plain loop:
+    iteration 1 visits the expert's path, iteration 2 the path that follows the expert where
+    default_rng(seed).random((D, N)) < 0.5 (the first draw of the run) else T1, iteration 3
+    T2's path. A run resumed from iteration 1's state repeats iterations 2 and 3 exactly."""
+    from fxdelay.learning import imitators
+    from fxdelay.learning.dida import DIDAState
+
+    monkeypatch.setitem(imitators.IMITATORS, "scripted", ScriptedImitator)
+    monkeypatch.setattr(ScriptedImitator, "fits", [])
+    rng = np.random.default_rng(13)
+    d, n = 4, 30
+    labels = rng.integers(-1, 2, (d, n, 3)).astype(np.int8)
+    tables = tuple(rng.integers(-1, 2, (d, n, 3)).astype(np.int8) for _ in range(3))
+    feats = rng.normal(size=(d, n, 2)).astype(np.float32)
+    cfg = DIDAConfig(
+        iterations=3, beta="linear", imitator="scripted", params=ScriptedParams(tables)
+    )
+    states: list = []
+    its = run_dida(feats, labels, cfg, 1, seed=5, on_state=lambda s: states.append(_copy_state(s)))
+    use = np.random.default_rng(5).random((d, n)) < 0.5
+    paths = [
+        plain_mixture_path(labels, labels, np.ones((d, n), bool), 1),
+        plain_mixture_path(labels, tables[0], use, 1),
+        plain_mixture_path(labels, tables[1], np.zeros((d, n), bool), 1),
+    ]
+    total = np.zeros(labels.shape, np.int64)
+    for i in range(3):
+        total += _counts(paths[i], labels.shape)
+        np.testing.assert_array_equal(states[i].weights, total)
+        assert its[i].rows == int((total > 0).sum()) and its[i].weight == (i + 1) * d * n
+        assert np.array_equal(states[i].imitator, tables[i])  # the table, not the model
+        assert states[i].model is None  # refitted from scratch: nothing to continue
+        assert states[i].iteration == i + 1
+    full_fits = [(f[0], f[2].tolist(), f[4].tolist()) for f in ScriptedImitator.fits]
+    ScriptedImitator.fits.clear()
+    again: list = []
+    resumed = run_dida(
+        feats, labels, cfg, 1, seed=5, resume=states[0], on_state=lambda s: again.append(s)
+    )
+    assert [(it.iteration, it.rows, it.weight) for it in resumed] == [
+        (it.iteration, it.rows, it.weight) for it in its[1:]
+    ]
+    assert [(f[0], f[2].tolist(), f[4].tolist()) for f in ScriptedImitator.fits] == full_fits[1:]
+    np.testing.assert_array_equal(again[-1].weights, total)
+    bad = DIDAState(1, np.zeros((d, n - 1, 3), np.int32), states[0].rng_state, tables[0])
+    with pytest.raises(
+        ConfigError, match=r"^the DIDA state to resume from describes other minutes$"
+    ):
+        run_dida(feats, labels, cfg, 1, seed=5, resume=bad)
+
+
+def test_boosted_dida_resumes_from_its_model_to_identical_tables():
+    feats, labels, _ = synthetic(20, 30, seed=7)
+    cfg = DIDAConfig(
+        iterations=3,
+        params=BoostedParams(rounds=3, max_depth=3, min_child_weight=5, threads=1),
+    )
+    kept: list[np.ndarray] = []
+    states: list = []
+    run_dida(
+        feats, labels, cfg, 1, keep_tables=kept, on_state=lambda s: states.append(_copy_state(s))
+    )
+    assert [s.model.rounds for s in states] == [3, 6, 9]  # the booster to continue from
+    again: list[np.ndarray] = []
+    run_dida(feats, labels, cfg, 1, keep_tables=again, resume=states[0])
+    assert len(again) == 2
+    for a, b in zip(kept[1:], again, strict=True):
+        assert np.array_equal(a, b)
+
+
+def test_dida_config_threads_and_messages():
+    for name in ("xgboost", "extra-trees"):
+        cfg = DIDAConfig(imitator=name)
+        threaded = cfg.with_threads(3)
+        assert threaded.params.threads == 3
+        assert threaded.params == dataclasses.replace(cfg.params, threads=3)
+        assert threaded.imitator == name and threaded.iterations == cfg.iterations
+    with pytest.raises(ConfigError, match=r"^DIDA needs at least one iteration$"):
+        DIDAConfig(iterations=0)
