@@ -18,7 +18,7 @@ import numpy as np
 import pandas as pd
 
 from fxdelay.backtest.compare import YearComparison, compare_year, sweep_intervals
-from fxdelay.backtest.engine import BacktestResult, run_backtest
+from fxdelay.backtest.engine import BacktestResult, rollout, run_backtest
 from fxdelay.backtest.policies import reference_actions
 from fxdelay.backtest.uncertainty import BootstrapConfig
 from fxdelay.common.errors import ConfigError, ModelError
@@ -231,6 +231,38 @@ class Pipeline:
         """DIDA's action table for ``year`` at ``iteration`` (see ``DIDARun.action_table``,
         the one place that decides it); a year the run did not tabulate is built here."""
         return run.action_table(year, iteration, market=lambda: self.market(year))
+
+    def policy_heatmap(
+        self,
+        year: int,
+        policy: str = "dida",
+        seed: int = 0,
+        iteration: int | None = None,
+        out: Path | None = None,
+    ) -> Path:
+        """Draw the expert's (undelayed) or a DIDA iteration's (under the delay) actions on
+        ``year`` as a heatmap (x = time of day, y = day, colour = action); returns the PNG.
+        ``iteration`` defaults to the one selected on the validation year."""
+        from fxdelay.reports.heatmap import plot_policy_heatmap  # matplotlib: only when drawn
+
+        cfg = self.config
+        market = self.market(year)
+        if policy == "expert":
+            acts, _ = rollout(self.expert(seed).table(market), 1)
+            title = f"FQI expert, {year} (seed {seed}, no delay)"
+        elif policy == "dida":
+            run = self.dida(seed)
+            acts, _ = rollout(self.dida_table(run, year, iteration), cfg.market.n_pending)
+            title = (
+                f"DIDA iteration {iteration or run.selected}, {year} "
+                f"(seed {seed}, {cfg.market.delay_s:g}s)"
+            )
+        else:
+            raise ConfigError(f"unknown policy {policy!r} for a heatmap (expert or dida)")
+        out = out or self.root / f"heatmap_{policy}_{year}.png"
+        out.parent.mkdir(parents=True, exist_ok=True)
+        plot_policy_heatmap(acts, market.days, cfg.market.session_start_min, title, out)
+        return out
 
     def evaluate_year(self, year: int, delays: Sequence[float] | None = None) -> YearResults:
         """Backtest ``year`` for every seed: expert without delay, expert naive under the

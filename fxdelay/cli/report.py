@@ -6,10 +6,8 @@ import argparse
 import dataclasses
 from pathlib import Path
 
-from fxdelay.backtest.engine import rollout
 from fxdelay.cli.common import add_run_options, run_config_from_args
 from fxdelay.pipeline import Pipeline
-from fxdelay.reports.heatmap import plot_policy_heatmap
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -38,17 +36,6 @@ def _heatmap(a: argparse.Namespace) -> int:
     if a.seed not in cfg.seeds:
         cfg = dataclasses.replace(cfg, seeds=(a.seed,))
     pipe = Pipeline(cfg, a.data_dir, a.reports_dir)
-    market = pipe.market(a.year)
-    if a.policy == "expert":
-        acts, _ = rollout(pipe.expert(a.seed).table(market), 1)
-        title = f"FQI expert, {a.year} (seed {a.seed}, no delay)"
-    else:
-        run = pipe.dida(a.seed)
-        table = pipe.dida_table(run, a.year, a.iteration)
-        acts, _ = rollout(table, cfg.market.n_pending)
-        title = f"DIDA iteration {a.iteration or run.selected}, {a.year} (seed {a.seed}, {cfg.market.delay_s:g}s)"
-    out = Path(a.out) if a.out else pipe.root / f"heatmap_{a.policy}_{a.year}.png"
-    out.parent.mkdir(parents=True, exist_ok=True)
-    plot_policy_heatmap(acts, market.days, cfg.market.session_start_min, title, out)
+    out = pipe.policy_heatmap(a.year, a.policy, a.seed, a.iteration, Path(a.out) if a.out else None)
     print(out)
     return 0
