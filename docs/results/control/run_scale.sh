@@ -7,7 +7,7 @@ cd "$(dirname "$0")/../../.."
 export PYTHONPATH=$PWD OMP_WAIT_POLICY=passive
 PY=${PY:-/work/main/.venv/bin/python}
 mkdir -p reports/scale/logs
-what=${1:?usage: run_scale.sh pendulum-dida|pendulum-baselines|halfcheetah-dida|walker2d-dida|swimmer-dida|reacher-expert|reacher-dida|halfcheetah-dida-1m|halfcheetah-dida-buffer50|mujoco-asac}
+what=${1:?usage: run_scale.sh pendulum-dida|pendulum-baselines|pendulum-report|halfcheetah-dida|walker2d-dida|swimmer-dida|reacher-expert|reacher-dida|halfcheetah-dida-1m|halfcheetah-dida-buffer50|mujoco-asac}
 case "$what" in
 pendulum-dida)  # 5 seeds x 25 iterations x 10,000 steps = 250k steps
     args=(--envs Pendulum-v1 --methods dida --seeds 0 1 2 3 4 --iterations 25) ;;
@@ -15,6 +15,10 @@ pendulum-baselines)  # same folder: the DIDA trials are reused, the baselines ad
     # SAC runs at ~35 steps/s on this loaded box, so 50k steps x 3 seeds is what fits
     args=(--envs Pendulum-v1 --methods dida "${METHOD:-a-sac}" --seeds ${SEEDS:-0 1 2}
           --iterations 25 --baseline-steps "${STEPS:-50000}" --baseline-eval-every 5000) ;;
+pendulum-report)  # one table of what finished in pendulum-dida: DIDA (5 seeds) and both
+    # baselines (3 seeds); each baselines run above rewrites the aggregate with its own method
+    args=(--envs Pendulum-v1 --methods dida a-sac m-sac --seeds 0 1 2 3 4 --iterations 25
+          --baseline-steps "${STEPS:-50000}" --baseline-eval-every 5000 --report-only) ;;
 halfcheetah-dida|walker2d-dida|swimmer-dida|reacher-dida)  # 3 seeds x 50 it. x 10k = 500k steps
     case "$what" in
     halfcheetah-dida) env=HalfCheetah-v5 ;; walker2d-dida) env=Walker2d-v5 ;;
@@ -46,5 +50,6 @@ out=reports/scale/${what%-baselines}
 [ "$what" = halfcheetah-dida-1m ] && out=reports/scale/halfcheetah-dida-1m
 [ "$what" = mujoco-asac ] && out=reports/scale/asac-${ENV:-HalfCheetah-v5}${STEPS:+-$STEPS}
 [ "$what" = pendulum-baselines ] && out=reports/scale/pendulum-dida
+[ "$what" = pendulum-report ] && out=reports/scale/pendulum-dida
 exec nice -n 19 "$PY" -m fxdelay control sweep --runner sequential --out "$out" \
     --eval-episodes 10 "${args[@]}" >>"reports/scale/logs/$what.log" 2>&1
