@@ -296,10 +296,10 @@ def test_pending_actions_are_recorded_as_the_space_holds_them() -> None:
             super().__init__()
             self.action_space = gym.spaces.Box(-10.0, 10.0, shape=(1,), dtype=np.float16)
 
-    half = DelayWrapper(HalfPrecisionClock(), 1, obs_format="dict")
+    half = DelayWrapper(HalfPrecisionClock(), 1)
     half.reset(seed=0)
     obs, *_ = half.step(np.array([0.1]))
-    assert obs["actions"][0, 0] == np.float32(np.float16(0.1)) != np.float32(0.1)
+    assert obs[2] == np.float32(np.float16(0.1)) != np.float32(0.1)
 
 
 def test_encode_actions_by_hand() -> None:
