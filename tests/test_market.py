@@ -205,7 +205,11 @@ def test_bad_market_config_is_one_clear_error(kwargs, match):
 
 
 def test_missing_year_and_empty_session(eurusd_store):
-    with pytest.raises(DataError, match="2021"):
+    held = re.escape(
+        "no EURUSD bars for 2021 in the store (it holds 2016-2019); "  # the fixture's import
+        "import them with `fxdelay data import PATH...`"
+    )
+    with pytest.raises(DataError, match=f"^{held}$"):
         build_market(MarketConfig(), 2021, data_dir=eurusd_store)
     weekend_only = bars_frame(
         np.full(30, 1.1), np.full(30, 1.1), start="2019-01-05 06:55"
@@ -222,18 +226,13 @@ def _tiny(**kw) -> MarketConfig:
     return MarketConfig(**{"session_start": "07:00", "session_end": "07:03", "window": 3, **kw})
 
 
-def test_build_market_refusals_are_one_clear_sentence(eurusd_store, tmp_path):
+def test_build_market_refusals_are_one_clear_sentence(tmp_path):
     with pytest.raises(
         ConfigError, match="^build_market needs years, or a bars frame to take them from$"
     ):
         build_market(MarketConfig())
-    held = re.escape(
-        "no EURUSD bars for 2021 in the store (it holds 2016-2019); "  # the fixture's import
-        "import them with `fxdelay data import PATH...`"
-    )
-    with pytest.raises(DataError, match=f"^{held}$"):
-        build_market(MarketConfig(), 2021, data_dir=eurusd_store)
-    with pytest.raises(DataError, match=re.escape("in the store (it is empty); import them")):
+    empty = "no EURUSD bars for 2019 in the store (it is empty); import them with `fxdelay data import PATH...`"
+    with pytest.raises(DataError, match=f"^{re.escape(empty)}$"):
         build_market(MarketConfig(), 2019, data_dir=tmp_path)
     bars = bars_frame(np.full(20, 1.1), np.full(20, 1.1))  # 2019-01-02
     with pytest.raises(DataError, match=r"^no EURUSD bars in \[2020\]$"):
