@@ -163,7 +163,7 @@ def run_backtest(
     frame["pnl_usd"] = frame["reward"] * inv
     frame["equity_pct"] = frame["reward"].cumsum() * 100.0
     daily = pd.Series(reward.sum(axis=1) * 100.0, index=market.days, name="return_pct")
-    trades = extract_trades(actions, pnl, tcost, cost, times, market.steps)
+    trades = extract_trades(actions, pnl, cost, times, market.steps)
     stats = compute_stats(frame, daily, trades, market)
     meta = {"delay_s": delay, "years": market.years, "config": market.config}
     return BacktestResult(name, delay, frame, daily, trades, stats, meta)

@@ -16,7 +16,6 @@ _MINUTE_NS = 60_000_000_000  # one decision step
 def extract_trades(
     actions: np.ndarray,
     pnl: np.ndarray,
-    trade_cost: np.ndarray,
     cost: np.ndarray,
     times: pd.DatetimeIndex,
     steps: int,
