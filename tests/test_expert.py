@@ -41,7 +41,7 @@ from fxdelay.learning.expert import (
     load_expert,
     train_expert,
 )
-from fxdelay.learning.fqi import FQIConfig, QModel, XGBParams
+from fxdelay.learning.fqi import FQIConfig, QModel, XGBParams, fit_fqi
 from fxdelay.market import MarketConfig, build_market
 
 PIP = 1e-4
@@ -157,8 +157,10 @@ def _market(days):
     return build_market(MARKET, bars=_bars(days))
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture
 def trained(tmp_path_factory):
+    # function scope (0.2 s a test): mutmut runs a mutant of train_expert only with the
+    # tests that called it, and a module fixture calls it inside the first test alone
     root = tmp_path_factory.mktemp("expert")
     messages: list[str] = []
     expert = train_expert(
@@ -223,6 +225,9 @@ def test_train_expert_writes_the_documented_folder(trained):
     assert man["train_days"] == ["2019-01-02", "2019-01-04"]
     assert man["validation_days"] == ["2018-01-02", "2018-01-04"]
     assert set(man["files"]) == boosters | {"scores.json"}
+    assert man["config"] == json.loads(json.dumps(dataclasses.asdict(CONFIG)))
+    rows = json.loads((folder / "scores.json").read_text())
+    assert man["train_seconds"] == rows[-1]["elapsed_s"]
     # each iteration's boosters hold that iteration's Q~ (exact cell means)
     for k, q in enumerate(plain_fqi(TRAIN_DAYS, 3), start=1):
         np.testing.assert_allclose(_q_of_folder(folder, k), q, atol=2e-4)
@@ -272,6 +277,24 @@ def test_the_returned_expert_is_the_selected_iteration(trained):
     # long from anywhere; at 07:02 only a long is kept (1.5 pips pay a close, 1 pip, but
     # not an entry and the close, 2 pips)
     assert want[0] == [[-1, 0, 1], [1, 1, 1], [0, 0, 1]]
+
+
+def test_the_boosters_are_fit_fqi_with_the_experts_seed(tmp_path):
+    """With row sampling the seed matters: the saved boosters are fit_fqi's under the
+    seed asked for (the same bytes), not under another."""
+    cfg = dataclasses.replace(
+        CONFIG, fqi=dataclasses.replace(CONFIG.fqi, xgb=dataclasses.replace(XGB, subsample=0.5))
+    )
+    train, val = _market(TRAIN_DAYS), _market(VALID_DAYS)
+    train_expert(cfg, 1, train, val, tmp_path)
+    ret, cost = train.returns_and_costs(0.0)
+    saved = expert_dir(tmp_path, cfg, 1)
+    for seed, same in ((1, True), (0, False)):
+        res = fit_fqi(train.agent_features(), ret, cost, cfg.fqi, seed=seed)
+        raw = [bytes(b.save_raw("ubj")) for m in res.models for b in m.boosters]
+        names = [f"iter{k:02d}_a{ai}.ubj" for k in (1, 2, 3) for ai in range(3)]
+        on_disk = [(saved / n).read_bytes() for n in names]
+        assert (raw == on_disk) is same
 
 
 # -- load_expert ------------------------------------------------------------------------
