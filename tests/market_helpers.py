@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from fxdelay.learning.fqi import XGBParams
 from fxdelay.market import MarketConfig, build_market
 
 DAY = "2019-01-02"  # a Wednesday
@@ -63,3 +64,18 @@ def ramp_market(delay_s: float = 10.0, spread: float = 0.0):
         state="lags",
     )
     return build_market(cfg, bars=bars), bars
+
+
+def exact_xgb(n_estimators: int, max_depth: int) -> XGBParams:
+    """XGBoost settings whose trees fit each cell's mean exactly (step 1, no shrinkage,
+    sampling or regularisation), so FQI's Q values can be worked by hand."""
+    return XGBParams(
+        n_estimators=n_estimators,
+        max_depth=max_depth,
+        learning_rate=1.0,
+        min_child_weight=0.0,
+        subsample=1.0,
+        colsample_bytree=1.0,
+        reg_lambda=0.0,
+        nthread=1,
+    )

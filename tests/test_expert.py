@@ -28,7 +28,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import xgboost as xgb
-from market_helpers import bars_frame
+from market_helpers import bars_frame, exact_xgb
 
 from fxdelay.common.errors import ModelError
 from fxdelay.common.integrity import DamagedFileError
@@ -62,16 +62,7 @@ MARKET = MarketConfig(
     state="lags",
 )
 # exact cell means: deep enough trees, step 1, no regularisation or sampling
-XGB = XGBParams(
-    n_estimators=2,
-    max_depth=3,
-    learning_rate=1.0,
-    min_child_weight=0.0,
-    subsample=1.0,
-    colsample_bytree=1.0,
-    reg_lambda=0.0,
-    nthread=1,
-)
+XGB = exact_xgb(n_estimators=2, max_depth=3)
 CONFIG = ExpertConfig(
     market=MARKET,
     fqi=FQIConfig(gamma=1.0, iterations=3, xgb=XGB),

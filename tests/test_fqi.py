@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import xgboost as xgb
+from market_helpers import exact_xgb
 
 from fxdelay.learning.fqi import (
     ACTION_VALUES,
@@ -17,16 +18,7 @@ from fxdelay.learning.fqi import (
 
 # Exact cell means: deep trees, step 1, no shrinkage or sampling; extra rounds fit what a
 # greedy first tree could not split (interactions of position and action).
-EXACT = XGBParams(
-    n_estimators=20,
-    max_depth=12,
-    learning_rate=1.0,
-    min_child_weight=0.0,
-    subsample=1.0,
-    colsample_bytree=1.0,
-    reg_lambda=0.0,
-    nthread=1,
-)
+EXACT = exact_xgb(n_estimators=20, max_depth=12)
 
 # A mean-reverting Markov chain on one-minute moves of -1, 0, +1 basis point.
 MOVES = np.array([-1.0, 0.0, 1.0])
