@@ -400,8 +400,10 @@ def _write_csv(path: Path, header: Sequence[str], rows: Sequence[Sequence[Any]])
 def plot_task(result: TaskResult, path: Path) -> Path:
     """Return vs environment steps: one mean ± std band per method, expert bands."""
     curves = {}
+    uneven = len({len(m.seeds) for m in result.methods.values()}) > 1
     for name, m in result.methods.items():
-        curves[name.upper()] = ([m.x_offset + s for s in m.steps], m.curves)
+        label = name.upper() + (f" ({seeds_text(len(m.seeds))})" if uneven else "")
+        curves[label] = ([m.x_offset + s for s in m.steps], m.curves)
     return plot_curves(
         curves,
         {"expert (undelayed)": result.undelayed, "expert (naive, delayed)": result.naive},
