@@ -127,6 +127,18 @@ def _dida_args(p: argparse.ArgumentParser) -> None:
     g.add_argument(
         "--eval-every", type=int, help="test every this many iterations, and the last (default 1)"
     )
+    g.add_argument(
+        "--loss",
+        choices=("mse", "critic", "gaussian", "belief"),
+        help="imitation step: mse (the paper's), critic (MSE - weight * the expert critic's "
+        "normalised Q at the true state), gaussian (KL to the expert's SAC Gaussian), belief "
+        "(an auxiliary prediction of the true state, fed to the actor) (default mse)",
+    )
+    g.add_argument(
+        "--loss-weight",
+        type=float,
+        help="weight of the variant's term (default: critic 2.5, gaussian 1, belief 1)",
+    )
 
 
 def _baseline_args(p: argparse.ArgumentParser, steps_flag: str = "--baseline-steps") -> None:
@@ -332,6 +344,8 @@ def _dida_changes(args: argparse.Namespace) -> dict[str, Any]:
         "lr": "learning_rate",
         "n_envs": "n_envs",
         "eval_every": "eval_every",
+        "loss": "loss",
+        "loss_weight": "loss_weight",
     }
     return {
         field: getattr(args, opt)

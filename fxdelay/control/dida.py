@@ -32,6 +32,7 @@ from fxdelay.control.envs import (
     train_seed,
 )
 from fxdelay.control.experts import Expert
+from fxdelay.control.imitation import IMITATIONS, Imitation, make_imitation, mlp
 from fxdelay.control.wrappers import DelayWrapper
 
 PENDULUM_ARCH = (100, 100, 10)
@@ -65,6 +66,11 @@ class DIDAConfig:
         (more envs amortise each network call over more steps).
     :param eval_episodes: test episodes per score (on held-out reset seeds).
     :param eval_every: score every this many iterations (and always the last one).
+    :param loss: the imitation step, a name of :data:`fxdelay.control.imitation.IMITATIONS`
+        (default ``"mse"``, ``"cross_entropy"`` on Discrete actions: the paper's); the
+        variants ``"critic"``, ``"gaussian"`` and ``"belief"`` are described there.
+    :param loss_weight: the variant's weight (critic term, KL scale, belief MSE; ``None``:
+        the variant's default).
     :param fit: ``"sgd"`` (Adam on minibatches, the paper's) or ``"lstsq"`` (the exact MSE
         minimiser, for a linear policy — ``net_arch=()`` — on unbounded Box actions; used by
         the exact-answer check, where collinear features make SGD slow to converge).
@@ -82,7 +88,8 @@ class DIDAConfig:
     n_envs: int = 50
     eval_episodes: int = 10
     eval_every: int = 1
-    loss: Literal["mse", "cross_entropy"] | None = None
+    loss: str | None = None
+    loss_weight: float | None = None
     fit: Literal["sgd", "lstsq"] = "sgd"
 
     def __post_init__(self) -> None:
@@ -105,6 +112,12 @@ class DIDAConfig:
             raise ConfigError("DIDA learning_rate and epochs must be > 0")
         if self.activation not in ("relu", "tanh"):
             raise ConfigError(f"activation must be relu or tanh, got {self.activation!r}")
+        if self.loss is not None and self.loss not in IMITATIONS:
+            raise ConfigError(
+                f"unknown DIDA loss {self.loss!r}; choose from {', '.join(IMITATIONS)}"
+            )
+        if self.loss_weight is not None and not self.loss_weight >= 0:
+            raise ConfigError(f"DIDA loss_weight must be >= 0, got {self.loss_weight}")
         if self.fit not in ("sgd", "lstsq"):
             raise ConfigError(f"fit must be sgd or lstsq, got {self.fit!r}")
         if self.fit == "lstsq" and self.net_arch:
@@ -144,7 +157,11 @@ class DelayedPolicy(nn.Module):
         action_space: spaces.Space,
         net_arch: tuple[int, ...],
         activation: str = "relu",
+        net: nn.Module | None = None,
     ) -> None:
+        """``net`` (from the imitation step, :mod:`fxdelay.control.imitation`) maps the
+        standardised input to the action's ``out_dim`` outputs, then any extra outputs;
+        default: the plain MLP of ``net_arch``."""
         super().__init__()
         self.action_space = action_space
         self.discrete = isinstance(action_space, spaces.Discrete)
@@ -158,14 +175,9 @@ class DelayedPolicy(nn.Module):
             )
         else:
             raise ConfigError(f"unsupported action space {type(action_space).__name__}")
-        act: type[nn.Module] = nn.ReLU if activation == "relu" else nn.Tanh
-        layers: list[nn.Module] = []
-        width = obs_dim
-        for h in net_arch:
-            layers += [nn.Linear(width, h), act()]
-            width = h
-        layers.append(nn.Linear(width, out_dim))
-        self.net = nn.Sequential(*layers)
+        self.out_dim = out_dim
+        self.net = net if net is not None else mlp(obs_dim, net_arch, out_dim, activation)
+        self._extra_out = False
         self.register_buffer("in_mean", torch.zeros(obs_dim))
         self.register_buffer("in_std", torch.ones(obs_dim))
         self.register_buffer("out_mean", torch.zeros(out_dim))
@@ -191,6 +203,8 @@ class DelayedPolicy(nn.Module):
         """:meth:`raw` on inputs already standardised (training standardises the buffer
         once per iteration instead of once per minibatch)."""
         h = self.net(z)
+        if self._extra_out:
+            h = h[..., : self.out_dim]
         return torch.tanh(h) if self.bounded else h
 
     def raw(self, x: torch.Tensor) -> torch.Tensor:
@@ -335,16 +349,29 @@ class DIDA:
         assert isinstance(obs_space, spaces.Box)
         self.obs_dim = int(np.prod(obs_space.shape))
         action_space = probe.action_space
-        self.policy = DelayedPolicy(self.obs_dim, action_space, cfg.net_arch, cfg.activation)
+        discrete = isinstance(action_space, spaces.Discrete)
+        self.imitation: Imitation = make_imitation(
+            cfg.loss or ("cross_entropy" if discrete else "mse"),
+            expert,
+            int(np.prod(probe.env.observation_space.shape)),
+            action_space,
+            cfg.loss_weight,
+        )
+        self.loss_fn: nn.Module = self.imitation.loss_fn  # the plain loss (MSE / CE)
+        out_dim = int(action_space.n) if discrete else int(np.prod(action_space.shape))
+        net = self.imitation.build_net(self.obs_dim, out_dim, cfg.net_arch, cfg.activation)
+        self.policy = DelayedPolicy(
+            self.obs_dim, action_space, cfg.net_arch, cfg.activation, net=net
+        )
+        self.policy._extra_out = self.imitation.extra_out > 0
         self.policy.eval()
-        loss = cfg.loss or ("cross_entropy" if self.policy.discrete else "mse")
-        if loss == "cross_entropy" and not self.policy.discrete:
-            raise ConfigError("cross_entropy loss needs a Discrete action space")
-        self.loss_fn: nn.Module = nn.CrossEntropyLoss() if loss == "cross_entropy" else nn.MSELoss()
         self.optimizer = self.make_optimizer(cfg.learning_rate)
-        label_dim = 1 if self.policy.discrete else int(np.prod(action_space.shape))
+        #: label columns of the expert's action; the imitation's extras follow them
+        self.label_dim = 1 if discrete else int(np.prod(action_space.shape))
         self.buffer = RingBuffer(
-            cfg.buffer_iterations * cfg.steps_per_iter, self.obs_dim, label_dim
+            cfg.buffer_iterations * cfg.steps_per_iter,
+            self.obs_dim,
+            self.label_dim + self.imitation.extra_dim,
         )
         self.rng = np.random.default_rng(self.seed)
         self.gen = torch.Generator().manual_seed(self.seed)
@@ -395,7 +422,12 @@ class DIDA:
                     shape1 = shape1 or (-1, *([1] * (actions.ndim - 1)))
                     use_expert = self.rng.random(n) < beta
                     actions = np.where(use_expert.reshape(shape1), labels, actions)
-            self.buffer.add(self._obs[:take], labels[:take])
+            extras = self.imitation.extras(true[:take])
+            if extras is None:
+                self.buffer.add(self._obs[:take], labels[:take])
+            else:
+                rows = np.concatenate([labels[:take].reshape(take, -1), extras], axis=1)
+                self.buffer.add(self._obs[:take], rows)
             collected += take
             for i in range(take):
                 o, _, term, trunc, info = self.envs[i].step(actions[i])
@@ -418,21 +450,24 @@ class DIDA:
         t0 = time.perf_counter()
         if not self._normalised:
             n = self.buffer.size
-            self.policy.fit_normalisation(self.buffer.obs_t[:n], self.buffer.labels_t[:n])
+            self.policy.fit_normalisation(
+                self.buffer.obs_t[:n], self.buffer.labels_t[:n, : self.label_dim]
+            )
             self._normalised = True
         if cfg.fit == "lstsq":
             return self._fit_lstsq(), time.perf_counter() - t0
         size = self.buffer.size
         n_steps = max(1, int(cfg.epochs * size / cfg.batch_size))
         z_all = self.policy.standardise(self.buffer.obs_t[:size])
-        y_all = self.policy.target(self.buffer.labels_t[:size])
+        y_all = self.policy.target(self.buffer.labels_t[:size, : self.label_dim])
+        e_all = self.buffer.labels_t[:size, self.label_dim :]
         idx_all = torch.randint(size, (n_steps, cfg.batch_size), generator=self.gen)
         self.policy.train()
         total = torch.zeros(())
-        raw, loss_fn, opt = self.policy.raw_standardised, self.loss_fn, self.optimizer
+        policy, loss_of, opt = self.policy, self.imitation.loss, self.optimizer
         for k in range(n_steps):
             idx = idx_all[k]
-            loss = loss_fn(raw(z_all[idx]), y_all[idx])
+            loss = loss_of(policy, z_all[idx], y_all[idx], e_all[idx])
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
@@ -447,7 +482,7 @@ class DIDA:
             raise ConfigError("fit='lstsq' needs an unbounded Box action space")
         n = self.buffer.size
         x = (self.buffer.obs_t[:n].double() - pol.in_mean.double()) / pol.in_std.double()
-        y = pol.target(self.buffer.labels_t[:n]).double()
+        y = pol.target(self.buffer.labels_t[:n, : self.label_dim]).double()
         a = torch.cat([x, torch.ones(n, 1, dtype=torch.float64)], dim=1)
         w = torch.linalg.lstsq(a, y).solution
         layer = pol.net[-1]

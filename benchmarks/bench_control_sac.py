@@ -1,0 +1,188 @@
+"""Delayed-baseline training speed on one delayed MuJoCo task, side by side in one run.
+
+Run: ``python benchmarks/bench_control_sac.py [--env HalfCheetah-v5] [--sac-steps 1000]
+[--sbx-python PATH]``. One thread per implementation (the box is shared). Measured:
+
+- **SB3 SAC**, the baselines' implementation (``train_freq=1``, one gradient step per env
+  step, SB3's defaults: ``[256, 256]``, batch 256);
+- **SB3 SAC, "train every 50 steps"** (``train_freq=50, gradient_steps=50``): the same
+  number of gradient steps in bursts, as the paper's baselines were run;
+- **SBX SAC** (JAX, ``sbx-rl``) with SB3's default hyper-parameters, when ``--sbx-python``
+  names an interpreter that has it (it is an optional extra, not a core dependency);
+- **SB3-contrib TRPO** (SB3's defaults, 2,048-step rollouts).
+
+Each SAC variant first collects ``learning_starts`` = 500 random steps (not timed), then
+times ``--sac-steps`` training steps; TRPO times ``--trpo-steps`` steps (whole rollouts and
+updates). All act on the A- (augmented-state) form of the delayed task at delay 5. The
+numbers and the machine's facts (CPU, cores, load average, versions) go to
+``docs/results/bench/control_sac.json`` (``--out`` to change).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+LEARNING_STARTS = 500
+
+
+def _env(env_id: str) -> Any:
+    from fxdelay.control.envs import TaskSpec, make_delayed_env
+
+    env = make_delayed_env(TaskSpec(env_id, delay=5))
+    env.reset(seed=0)
+    return env
+
+
+def _time_sac(module: str, env_id: str, steps: int, **kwargs: Any) -> dict[str, Any]:
+    """Steps/s of ``module``'s SAC over ``steps`` training steps after the random warm-up."""
+    if module == "sbx":
+        from sbx import SAC
+    else:
+        from stable_baselines3 import SAC
+    env = _env(env_id)
+    extra = {"device": "cpu"} if module == "sb3" else {}
+    model = SAC(
+        "MlpPolicy", env, seed=0, verbose=0, learning_starts=LEARNING_STARTS, **extra, **kwargs
+    )
+    model.learn(total_timesteps=LEARNING_STARTS + 50)  # warm-up (and JAX's compilation)
+    t0, c0 = time.perf_counter(), time.process_time()
+    model.learn(total_timesteps=steps, reset_num_timesteps=False)
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    return {
+        "steps": steps,
+        "seconds": wall,
+        "cpu_seconds": cpu,
+        "steps_per_s": steps / wall,
+        "steps_per_cpu_s": steps / cpu,
+        "kwargs": kwargs,
+    }
+
+
+def _time_trpo(env_id: str, steps: int) -> dict[str, Any]:
+    from sb3_contrib import TRPO
+
+    env = _env(env_id)
+    model = TRPO("MlpPolicy", env, seed=0, verbose=0, device="cpu")
+    t0, c0 = time.perf_counter(), time.process_time()
+    model.learn(total_timesteps=steps)
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    return {
+        "steps": int(model.num_timesteps),
+        "seconds": wall,
+        "cpu_seconds": cpu,
+        "steps_per_s": model.num_timesteps / wall,
+        "steps_per_cpu_s": model.num_timesteps / cpu,
+    }
+
+
+def _machine() -> dict[str, Any]:
+    cpu = ""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {
+        "cpu": cpu,
+        "cores": os.cpu_count(),
+        "load_average": os.getloadavg(),
+        "platform": platform.platform(),
+        "python": platform.python_version(),
+    }
+
+
+def _one_thread() -> None:
+    os.environ.setdefault(
+        "XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
+    )
+    import torch
+
+    torch.set_num_threads(1)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument(
+        "--env", default="HalfCheetah-v5", help="delayed MuJoCo task (default HalfCheetah-v5)"
+    )
+    p.add_argument(
+        "--sac-steps", type=int, default=1000, help="timed SAC training steps (default 1000)"
+    )
+    p.add_argument("--trpo-steps", type=int, default=8192, help="timed TRPO steps (default 8192)")
+    p.add_argument(
+        "--sbx-python", help="python interpreter with sbx-rl installed (default: skip SBX)"
+    )
+    p.add_argument("--only-sbx", action="store_true", help=argparse.SUPPRESS)
+    p.add_argument("--out", default="docs/results/bench/control_sac.json", help="output JSON")
+    a = p.parse_args(argv)
+    _one_thread()
+    if a.only_sbx:  # child process: print SBX's timing as JSON
+        print(json.dumps(_time_sac("sbx", a.env, a.sac_steps)))
+        return 0
+    from fxdelay.common.manifest import library_versions, write_json_atomic
+
+    load_before = os.getloadavg()
+    rows: dict[str, Any] = {}
+    rows["sb3_sac"] = _time_sac("sb3", a.env, a.sac_steps)
+    print("SB3 SAC", f"{rows['sb3_sac']['steps_per_s']:.1f} steps/s", flush=True)
+    rows["sb3_sac_train_every_50"] = _time_sac(
+        "sb3", a.env, a.sac_steps, train_freq=50, gradient_steps=50
+    )
+    print(
+        "SB3 SAC every 50",
+        f"{rows['sb3_sac_train_every_50']['steps_per_s']:.1f} steps/s",
+        flush=True,
+    )
+    if a.sbx_python:
+        cmd = [
+            a.sbx_python,
+            __file__,
+            "--only-sbx",
+            "--env",
+            a.env,
+            "--sac-steps",
+            str(a.sac_steps),
+        ]
+        out = subprocess.run(cmd, capture_output=True, text=True, env={**os.environ})
+        if out.returncode == 0:
+            rows["sbx_sac"] = json.loads(out.stdout.strip().splitlines()[-1])
+            ver = subprocess.run(
+                [a.sbx_python, "-c", "import sbx, jax; print(sbx.__version__, jax.__version__)"],
+                capture_output=True,
+                text=True,
+            ).stdout.split()
+            rows["sbx_sac"]["versions"] = {"sbx-rl": ver[0], "jax": ver[1]} if len(ver) == 2 else {}
+            print("SBX SAC", f"{rows['sbx_sac']['steps_per_s']:.1f} steps/s", flush=True)
+        else:
+            rows["sbx_sac"] = {"error": out.stderr.strip().splitlines()[-1:]}
+    rows["sb3_trpo"] = _time_trpo(a.env, a.trpo_steps)
+    print("TRPO", f"{rows['sb3_trpo']['steps_per_s']:.1f} steps/s", flush=True)
+    base = rows["sb3_sac"]["steps_per_s"]
+    for r in rows.values():
+        if "steps_per_s" in r:
+            r["ratio_to_sb3_sac"] = r["steps_per_s"] / base
+    payload = {
+        "what": f"training steps/s on the delayed (d=5, augmented-state) {a.env}, one thread each",
+        "command": " ".join([Path(sys.executable).name, *sys.argv]),
+        "measured_at_utc": time.strftime("%Y-%m-%d %H:%M", time.gmtime()),
+        "machine": {**_machine(), "load_average_before": load_before},
+        "versions": library_versions(),
+        "results": rows,
+    }
+    write_json_atomic(Path(a.out), payload)
+    print(f"wrote {a.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
