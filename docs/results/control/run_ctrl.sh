@@ -1,0 +1,55 @@
+#!/usr/bin/env bash
+# The control runs of issues 21 (DIDA against the delayed baselines at equal steps) and 22
+# (variants of DIDA's imitation step), as launched. Each line is resumable: rerun it after a
+# kill and it continues from the last finished trial / iteration. Outputs go to
+# reports/ctrl/<name>/; `python -m fxdelay.control.compare collect` copies the small result
+# files to docs/results/control/<name>/ and `... render` rebuilds the tables and figures.
+#
+# Run from a snapshot of the tree (git worktree add /work/ctrl-run <commit>) so that editing
+# the working tree never changes a running job; the manifests record the commit.
+set -euo pipefail
+cd "$(dirname "$0")/../../.."
+export PYTHONPATH=$PWD OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 OMP_WAIT_POLICY=passive
+PY=${PY:-/work/main/.venv/bin/python}
+mkdir -p reports/ctrl/logs
+what=${1:?usage: run_ctrl.sh pendulum-dida10|hc-variant|trpo|pendulum-delays}
+seed_refs() {  # reuse the committed reference (expert) trials of a task: same spec, same seeds
+    local src=docs/results/control/$1/trials/$2/expert dst=reports/ctrl/$3/trials/$2
+    [ -d "$src" ] && mkdir -p "$dst" && cp -rn "$src" "$dst/" || true
+}
+case "$what" in
+pendulum-dida10)  # issue 13's 5 seeds (read back from the committed trials) + seeds 5-9
+    out=pendulum-dida10
+    mkdir -p reports/ctrl/$out/trials/Pendulum-v1-d5
+    cp -rn docs/results/control/pendulum-dida/trials/Pendulum-v1-d5/{dida,expert} \
+        reports/ctrl/$out/trials/Pendulum-v1-d5/
+    args=(--envs Pendulum-v1 --methods dida --seeds 0 1 2 3 4 5 6 7 8 9 --iterations 25) ;;
+hc-variant)  # LOSS=critic|gaussian|belief|mse on HalfCheetah, ITER x 10k steps, SEEDS
+    out=hc-${LOSS:?LOSS=critic|gaussian|belief|mse}-${ITER:-20}it
+    seed_refs halfcheetah-dida HalfCheetah-v5-d5 "$out"
+    args=(--envs HalfCheetah-v5 --methods dida --seeds ${SEEDS:-0} --iterations "${ITER:-20}"
+          --eval-every 5 --loss "$LOSS" ${WEIGHT:+--loss-weight $WEIGHT}) ;;
+trpo)  # M-TRPO and A-TRPO (SB3-contrib defaults; RL-Zoo's on Pendulum) on ENV for STEPS
+    env=${ENV:-Pendulum-v1}
+    out=trpo-$env-${STEPS:-100000}
+    case "$env" in
+    Pendulum-v1) seed_refs pendulum-dida Pendulum-v1-d5 "$out" ;;
+    HalfCheetah-v5) seed_refs halfcheetah-dida HalfCheetah-v5-d5 "$out" ;;
+    Walker2d-v5) seed_refs walker2d-dida Walker2d-v5-d5 "$out" ;;
+    Swimmer-v5) seed_refs swimmer-dida Swimmer-v5-d5 "$out" ;;
+    Reacher-v5) seed_refs reacher-dida Reacher-v5-d5 "$out" ;;
+    esac
+    args=(--envs "$env" --methods ${METHODS:-m-trpo a-trpo} --seeds ${SEEDS:-0 1 2}
+          --baseline-steps "${STEPS:-100000}" --baseline-eval-every "${EVAL:-10000}"
+          --baseline-checkpoint-every "${EVAL:-10000}") ;;
+pendulum-delays)  # final return vs delay: DIDA (ITER x 10k) and the TRPO baselines (STEPS)
+    out=pendulum-delays
+    args=(--envs Pendulum-v1 --delays ${DELAYS:-0 2 5 10 15} --methods ${METHODS:-dida}
+          --seeds ${SEEDS:-0 1 2} --iterations "${ITER:-10}" --eval-every 5
+          --baseline-steps "${STEPS:-100000}" --baseline-eval-every "${EVAL:-20000}"
+          --baseline-checkpoint-every "${EVAL:-20000}") ;;
+*) echo "unknown run $what" >&2; exit 2 ;;
+esac
+git rev-parse HEAD > "reports/ctrl/$out.commit" 2>/dev/null || true
+exec nice -n 19 "$PY" -m fxdelay control sweep --runner sequential --out "reports/ctrl/$out" \
+    --eval-episodes 10 "${args[@]}" >>"reports/ctrl/logs/$out.log" 2>&1
