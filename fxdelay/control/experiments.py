@@ -323,7 +323,9 @@ class TaskResult:
     def summary(self) -> dict[str, Any]:
         def ms(v: Sequence[float]) -> dict[str, float]:
             a = np.asarray(v, dtype=float)
-            return {"mean": float(a.mean()), "std": float(a.std()), "n": int(a.size)}
+            # std over seeds with ddof = 1 (0 for a single seed, where it is undefined)
+            std = float(a.std(ddof=1)) if a.size > 1 else 0.0
+            return {"mean": float(a.mean()), "std": std, "n": int(a.size)}
 
         out: dict[str, Any] = {
             "expert_undelayed": ms(self.undelayed),

@@ -1,4 +1,4 @@
-"""Figures of the control experiments: mean ± one standard deviation over seeds (PNG)."""
+"""Figures of the control experiments: mean ± one standard deviation over seeds (ddof = 1, PNG)."""
 
 from __future__ import annotations
 
@@ -16,8 +16,15 @@ from fxdelay.common.figures import finish  # noqa: E402
 Curve = tuple[Sequence[float], Sequence[Sequence[float]]]  # (x grid, scores per seed)
 
 
+def _std(values: np.ndarray, axis: int | None = None) -> np.ndarray:
+    """Standard deviation over seeds, ddof = 1 (zero for a single seed)."""
+    v = np.asarray(values, dtype=float)
+    n = v.shape[axis] if axis is not None else v.size
+    return v.std(axis=axis, ddof=1) if n > 1 else np.zeros_like(v.mean(axis=axis))
+
+
 def _band(ax: plt.Axes, x: np.ndarray, ys: np.ndarray, label: str, **kw: object) -> None:
-    mean, std = ys.mean(0), ys.std(0)
+    mean, std = ys.mean(0), _std(ys, 0)
     (line,) = ax.plot(x, mean, label=label, **kw)
     ax.fill_between(x, mean - std, mean + std, color=line.get_color(), alpha=0.2)
 
@@ -41,7 +48,7 @@ def plot_curves(
         color = ref_colors[k % len(ref_colors)]
         ax.axhline(v.mean(), linestyle="--", linewidth=1, label=label, color=color)
         if len(v) > 1:
-            ax.axhspan(v.mean() - v.std(), v.mean() + v.std(), color=color, alpha=0.1)
+            ax.axhspan(v.mean() - _std(v), v.mean() + _std(v), color=color, alpha=0.1)
     finish(fig, ax, xlabel, "mean episode return", title, path, dpi=120)
     plt.close(fig)
     return path
@@ -59,7 +66,7 @@ def plot_vs_delay(
     x = np.asarray(delays, dtype=float)
     for label, per_delay in series.items():
         mean = np.array([np.mean(v) for v in per_delay])
-        std = np.array([np.std(v) for v in per_delay])
+        std = np.array([_std(v) for v in per_delay])
         ax.errorbar(x, mean, yerr=std, marker="o", capsize=3, label=label)
     finish(fig, ax, "delay (steps)", "mean episode return", title, path, dpi=120)
     plt.close(fig)
@@ -79,7 +86,7 @@ def plot_bars(
     x = np.arange(len(groups))
     for k, (label, per_group) in enumerate(series.items()):
         mean = [np.mean(v) for v in per_group]
-        std = [np.std(v) for v in per_group]
+        std = [_std(v) for v in per_group]
         ax.bar(x + k * width - 0.4 + width / 2, mean, width, yerr=std, capsize=2, label=label)
     ax.set_xticks(x, groups, rotation=20, fontsize=8)
     ax.set_ylabel("mean episode return")

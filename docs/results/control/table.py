@@ -19,7 +19,10 @@ df = pd.concat(frames)
 
 
 def ms(x: pd.Series, fmt: str = "{:.1f}") -> str:
-    return (fmt + " ± " + fmt).format(x.mean(), x.std(ddof=0))
+    """Mean ± std over seeds (ddof = 1; the mean alone for one seed)."""
+    if len(x) < 2:
+        return fmt.format(x.mean())
+    return (fmt + " ± " + fmt).format(x.mean(), x.std(ddof=1))
 
 
 rows, keys = [], []

@@ -1,0 +1,336 @@
+"""The paper's control comparison from committed sweep folders: DIDA against the delayed
+baselines at equal environment steps, the delay sweep, and DIDA's imitation variants.
+
+Everything here reads the small files the sweeps commit under ``docs/results/control/``
+(``<folder>/<task>/curves.csv`` and ``results.json``) and writes tables (Markdown and
+JSON) and figures beside them; nothing is trained. :data:`COMPARISON` names, per task and
+method, the folder whose trials represent it, so one command rebuilds everything::
+
+    python -m fxdelay.control.compare render [--root docs/results/control]
+
+Conventions: scores are the mean undelayed return of the 10 held-out test episodes at a
+given number of the method's **own** environment steps; normalised per seed with that
+seed's own references, ``(score - random) / (undelayed expert - random)``; spreads are
+standard deviations over seeds (ddof = 1); a difference ``DIDA - baseline`` is paired by
+seed (same test episodes, same references) with a two-sided 95 % t interval over the
+paired seeds. "no detectable difference" means the interval contains 0.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy import stats
+
+from fxdelay.common.manifest import write_json_atomic
+
+#: Per task: method -> (sweep folder, method name in it). The curated set the comparison
+#: uses (other folders hold variants or extensions, compared separately).
+COMPARISON: dict[str, dict[str, tuple[str, str]]] = {
+    "Pendulum-v1-d5": {
+        "DIDA": ("pendulum-dida10", "dida"),
+        "A-SAC": ("pendulum-dida", "a-sac"),
+        "M-SAC": ("pendulum-dida", "m-sac"),
+        "A-TRPO": ("trpo-Pendulum-v1-100000", "a-trpo"),
+        "M-TRPO": ("trpo-Pendulum-v1-100000", "m-trpo"),
+    },
+    "HalfCheetah-v5-d5": {
+        "DIDA": ("halfcheetah-dida", "dida"),
+        "A-SAC": ("asac-HalfCheetah-v5-50000", "a-sac"),
+        "A-TRPO": ("trpo-HalfCheetah-v5-200000", "a-trpo"),
+        "M-TRPO": ("trpo-HalfCheetah-v5-200000", "m-trpo"),
+    },
+    "Walker2d-v5-d5": {
+        "DIDA": ("walker2d-dida", "dida"),
+        "A-SAC": ("asac-Walker2d-v5-50000", "a-sac"),
+        "A-TRPO": ("trpo-Walker2d-v5-200000", "a-trpo"),
+        "M-TRPO": ("trpo-Walker2d-v5-200000", "m-trpo"),
+    },
+    "Swimmer-v5-d5": {
+        "DIDA": ("swimmer-dida", "dida"),
+        "A-TRPO": ("trpo-Swimmer-v5-200000", "a-trpo"),
+        "M-TRPO": ("trpo-Swimmer-v5-200000", "m-trpo"),
+    },
+    "Reacher-v5-d5": {
+        "DIDA": ("reacher-dida", "dida"),
+        "A-TRPO": ("trpo-Reacher-v5-200000", "a-trpo"),
+        "M-TRPO": ("trpo-Reacher-v5-200000", "m-trpo"),
+    },
+}
+BUDGETS: tuple[int, ...] = (50_000, 100_000, 200_000)
+#: DIDA's imitation variants on HalfCheetah: label -> folder (today's DIDA is
+#: ``halfcheetah-dida``, read at the variants' budget).
+VARIANTS: dict[str, str] = {
+    "critic (a)": "hc-critic-20it",
+    "gaussian (b)": "hc-gaussian-20it",
+    "belief (c)": "hc-belief-20it",
+}
+
+
+@dataclass(frozen=True)
+class Curves:
+    """One method on one task: per seed, its scores by own step, and the references."""
+
+    folder: str
+    method: str
+    scores: Mapping[int, Mapping[int, float]]  # seed -> own steps -> score
+    references: Mapping[int, Mapping[str, float]]  # seed -> undelayed/naive/random
+    x_offset: int
+
+    @property
+    def seeds(self) -> list[int]:
+        return sorted(self.scores)
+
+    def normalised(self, seed: int, score: float) -> float:
+        r = self.references[seed]
+        return (score - r["random"]) / (r["undelayed"] - r["random"])
+
+    def at(self, steps: int) -> dict[int, float]:
+        """Normalised score per seed at exactly ``steps`` own steps (seeds that reached it)."""
+        return {
+            s: self.normalised(s, c[steps]) for s, c in sorted(self.scores.items()) if steps in c
+        }
+
+    def last_steps(self) -> int:
+        return min(max(c) for c in self.scores.values())
+
+
+def read_curves(root: Path, folder: str, task: str, method: str) -> Curves | None:
+    """The curves of ``method`` in ``root/folder/task`` (None when that folder is absent)."""
+    base = root / folder / task
+    if not (base / "curves.csv").is_file():
+        return None
+    res = json.loads((base / "results.json").read_text())
+    refs = {
+        int(s): {k: float(res["references"][k][i]) for k in ("undelayed", "naive", "random")}
+        for i, s in enumerate(res["seeds"])
+    }
+    scores: dict[int, dict[int, float]] = {}
+    offset = 0
+    with open(base / "curves.csv", newline="") as fh:
+        for row in csv.DictReader(fh):
+            if row["method"] != method:
+                continue
+            seed = int(row["seed"])
+            scores.setdefault(seed, {})[int(row["own_steps"])] = float(row["score"])
+            offset = int(row["x_steps"]) - int(row["own_steps"])
+    if not scores:
+        return None
+    return Curves(folder, method, scores, {s: refs[s] for s in scores}, offset)
+
+
+def mean_std(values: Sequence[float]) -> tuple[float, float]:
+    """Mean and standard deviation over seeds (ddof = 1; nan for a single seed)."""
+    a = np.asarray(values, dtype=float)
+    return float(a.mean()), float(a.std(ddof=1)) if a.size > 1 else float("nan")
+
+
+def paired_difference(a: Mapping[int, float], b: Mapping[int, float]) -> dict[str, Any]:
+    """``a - b`` over the seeds both have: mean, ddof-1 std, a 95 % t interval, n."""
+    seeds = sorted(set(a) & set(b))
+    d = np.array([a[s] - b[s] for s in seeds], dtype=float)
+    out: dict[str, Any] = {"seeds": seeds, "n": len(seeds)}
+    if len(d) == 0:
+        return out
+    out["mean"] = float(d.mean())
+    if len(d) > 1:
+        sd = float(d.std(ddof=1))
+        half = float(stats.t.ppf(0.975, len(d) - 1)) * sd / math.sqrt(len(d))
+        out.update(std=sd, low=out["mean"] - half, high=out["mean"] + half)
+    return out
+
+
+def _fmt_ms(values: Sequence[float]) -> str:
+    m, s = mean_std(values)
+    return f"{m:.2f}" if math.isnan(s) else f"{m:.2f} ± {s:.2f}"
+
+
+def _fmt_diff(d: Mapping[str, Any]) -> str:
+    if "mean" not in d:
+        return "no common seeds"
+    if "low" not in d:
+        return f"{d['mean']:+.2f} (1 seed, no interval)"
+    verdict = "no detectable difference" if d["low"] <= 0 <= d["high"] else "beyond noise"
+    return f"{d['mean']:+.2f} [{d['low']:+.2f}, {d['high']:+.2f}] ({verdict})"
+
+
+def load_comparison(root: Path) -> dict[str, dict[str, Curves]]:
+    out: dict[str, dict[str, Curves]] = {}
+    for task, methods in COMPARISON.items():
+        got = {}
+        for label, (folder, method) in methods.items():
+            c = read_curves(root, folder, task, method)
+            if c is not None:
+                got[label] = c
+        if got:
+            out[task] = got
+    return out
+
+
+def equal_budget_rows(data: Mapping[str, Mapping[str, Curves]]) -> list[dict[str, Any]]:
+    """One row per task, method and budget that the method reached, with DIDA - method."""
+    rows = []
+    for task, methods in data.items():
+        dida = methods.get("DIDA")
+        for budget in BUDGETS:
+            for label, c in methods.items():
+                vals = c.at(budget)
+                if not vals:
+                    continue
+                row: dict[str, Any] = {
+                    "task": task,
+                    "method": label,
+                    "own_steps": budget,
+                    "seeds": sorted(vals),
+                    "normalised": vals,
+                    "folder": c.folder,
+                }
+                if dida is not None and label != "DIDA":
+                    row["dida_minus"] = paired_difference(dida.at(budget), vals)
+                rows.append(row)
+    return rows
+
+
+def equal_budget_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
+    head = (
+        "| task | own env steps (budget of this row) | method | seeds | normalised score "
+        "(mean ± std, ddof 1) | DIDA − method, paired by seed (95 % t interval) | folder |"
+    )
+    lines = [head, "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        diff = _fmt_diff(r["dida_minus"]) if "dida_minus" in r else ""
+        lines.append(
+            f"| {r['task']} | {r['own_steps']:,} | {r['method']} | {len(r['seeds'])} | "
+            f"{_fmt_ms(list(r['normalised'].values()))} | {diff} | `{r['folder']}/` |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def plot_comparison(task: str, methods: Mapping[str, Curves], path: Path) -> Path:
+    """Two panels: x = own environment steps, and x = own + the expert's training steps
+    (the paper's convention for DIDA; the baselines have no expert, so they do not move).
+    Mean ± std (ddof 1) over seeds of the normalised score."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.3), sharey=True)
+    for ax, shifted in zip(axes, (False, True), strict=True):
+        for label, c in methods.items():
+            steps = sorted(set.intersection(*(set(v) for v in c.scores.values())))
+            ys = np.array([[c.normalised(s, c.scores[s][t]) for t in steps] for s in c.seeds])
+            x = np.asarray(steps, dtype=float) + (c.x_offset if shifted else 0)
+            mean = ys.mean(0)
+            std = ys.std(0, ddof=1) if len(ys) > 1 else np.zeros_like(mean)
+            (line,) = ax.plot(x, mean, label=f"{label} ({len(ys)} seeds, to {steps[-1]:,})")
+            ax.fill_between(x, mean - std, mean + std, color=line.get_color(), alpha=0.2)
+        ax.axhline(1.0, color="black", linestyle="--", linewidth=1, label="expert, undelayed")
+        naive = [
+            next(iter(methods.values())).normalised(s, r["naive"])
+            for s, r in next(iter(methods.values())).references.items()
+        ]
+        ax.axhline(float(np.mean(naive)), color="tab:red", linestyle=":", label="expert, naive")
+        ax.set_xscale("log" if shifted else "linear")
+        ax.set_xlabel(
+            "own + expert's training steps (paper's convention)" if shifted else "own env steps"
+        )
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("normalised score (mean ± std over seeds)")
+    axes[1].legend(fontsize=7, loc="lower right")
+    fig.suptitle(f"{task}: DIDA and the delayed baselines, held-out test episodes")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def variant_rows(root: Path, budget: int = 200_000) -> list[dict[str, Any]]:
+    """Today's DIDA and each imitation variant on HalfCheetah at ``budget`` own steps."""
+    task = "HalfCheetah-v5-d5"
+    base = read_curves(root, "halfcheetah-dida", task, "dida")
+    rows = []
+    if base is None:
+        return rows
+    ref = base.at(budget)
+    rows.append({"variant": "mse (today's DIDA)", "folder": base.folder, "normalised": ref})
+    for label, folder in VARIANTS.items():
+        c = read_curves(root, folder, task, "dida")
+        if c is None or not c.at(budget):
+            continue
+        vals = c.at(budget)
+        rows.append(
+            {
+                "variant": label,
+                "folder": folder,
+                "normalised": vals,
+                "minus_today": paired_difference(vals, ref),
+                "final30": _final30(root / folder),
+            }
+        )
+    return rows
+
+
+def _final30(folder: Path) -> dict[str, Any] | None:
+    f = folder / "final30.json"
+    return json.loads(f.read_text()) if f.is_file() else None
+
+
+def variants_markdown(rows: Sequence[Mapping[str, Any]], budget: int = 200_000) -> str:
+    lines = [
+        f"| HalfCheetah-v5, delay 5, {budget:,} own steps | seeds | normalised (10 test "
+        "episodes, mean ± std) | variant − today's DIDA, paired (95 % t) | folder |",
+        "|---|---|---|---|---|",
+    ]
+    for r in rows:
+        diff = _fmt_diff(r["minus_today"]) if "minus_today" in r else ""
+        lines.append(
+            f"| {r['variant']} | {len(r['normalised'])} | "
+            f"{_fmt_ms(list(r['normalised'].values()))} | {diff} | `{r['folder']}/` |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def render(root: Path) -> dict[str, Any]:
+    """Write ``comparison.md``, ``comparison.json`` and one figure per task under ``root``."""
+    data = load_comparison(root)
+    rows = equal_budget_rows(data)
+    figs = {
+        t: str(plot_comparison(t, m, root / f"comparison-{t}.png").name) for t, m in data.items()
+    }
+    vrows = variant_rows(root)
+    md = ["## Equal-budget comparison (issue 21)", "", equal_budget_markdown(rows)]
+    if vrows:
+        md += ["## DIDA's imitation variants (issue 22)", "", variants_markdown(vrows)]
+    (root / "comparison.md").write_text("\n".join(md))
+    payload = {"equal_budget": rows, "variants": vrows, "figures": figs}
+    write_json_atomic(root / "comparison.json", payload)
+    return payload
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m fxdelay.control.compare", description=__doc__)
+    p.add_argument("command", choices=("render",), help="render: rebuild tables and figures")
+    p.add_argument(
+        "--root",
+        default="docs/results/control",
+        help="folder of the committed sweep folders (default docs/results/control)",
+    )
+    a = p.parse_args(argv)
+    out = render(Path(a.root))
+    print((Path(a.root) / "comparison.md").read_text())
+    print(f"figures: {', '.join(out['figures'].values())}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
