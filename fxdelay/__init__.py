@@ -3,7 +3,7 @@
 import os as _os
 
 # OpenMP's default spin-waiting makes a 2-thread XGBoost fit 20x slower when another
-# process holds the second core (DESIGN.md §6); passive waiting costs nothing otherwise.
+# process holds the second core (docs/design.md §6); passive waiting costs nothing otherwise.
 _os.environ.setdefault("OMP_WAIT_POLICY", "passive")
 
 __version__ = "0.1.0"

@@ -1,4 +1,4 @@
-"""Accounting rules of DESIGN.md §3, each with numbers worked by hand."""
+"""Accounting rules of docs/design.md §3, each with numbers worked by hand."""
 
 from __future__ import annotations
 

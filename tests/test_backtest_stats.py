@@ -10,7 +10,7 @@ forced-close fill at 07:04:10) and actions of each day:
     Fri 2019-01-04  p 1.0000 1.0030 1.0060 1.0030 1.0000   a +1 +1 -1 -1   (short at the end)
     Mon 2019-01-07  p 1.0050 1.0040 1.0040 1.0050 1.0060   a -1  0 +1 +1   (long at the end)
 
-Spread 1 pip, so a unit of position change costs h / p = 0.5e-4 / p (DESIGN.md §3).
+Spread 1 pip, so a unit of position change costs h / p = 0.5e-4 / p (docs/design.md §3).
 The oracle below is a plain loop over these lists; the approximate values are written
 next to each assertion.
 """

@@ -1,4 +1,4 @@
-"""DESIGN.md §5: on the linear-Gaussian MDP, DIDA reaches the known optimal delayed return."""
+"""docs/design.md §5: on the linear-Gaussian MDP, DIDA reaches the known optimal delayed return."""
 
 from __future__ import annotations
 

@@ -2,7 +2,7 @@
 
 Minute bars say nothing about where the price was 10 s into a bar, so what an
 observer at ``D_j + delay`` may know is the open of the bar holding that instant
-(DESIGN.md §2, §7). The fill itself may lie anywhere on the bar (the line, a bridge,
+(docs/design.md §2, §7). The fill itself may lie anywhere on the bar (the line, a bridge,
 the calibrated curve); no state may be built from it. Two independent checks:
 
 - hand-made bars whose open, 1/6-line and close all differ, with the known prices

@@ -1,4 +1,4 @@
-"""The backtest engine: exact reward accounting of DESIGN.md §3, vectorised over a year.
+"""The backtest engine: exact reward accounting of docs/design.md §3, vectorised over a year.
 
 A policy reaches the engine either as actions ``(D, N)`` in {-1, 0, +1}, or as a
 *table* ``(D, N, 3**n)``: the action for each decision and each history of the last

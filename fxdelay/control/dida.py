@@ -4,7 +4,7 @@ Each iteration runs the *delayed* sampling policy in the true process — the ex
 on the current state where β says so, else the imitator's action on the augmented state —
 records (augmented state, expert action on the true current state) pairs in a ring buffer
 that keeps the last ``buffer_iterations`` iterations, fits the feed-forward imitator on
-minibatches drawn by index, and scores the new policy. Defaults are the paper's (DESIGN.md §4).
+minibatches drawn by index, and scores the new policy. Defaults are the paper's (docs/design.md §4).
 """
 
 from __future__ import annotations

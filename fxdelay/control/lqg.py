@@ -1,4 +1,4 @@
-"""The paper's linear-Gaussian lower-bound MDP (DESIGN.md §5): a check with an exact answer.
+"""The paper's linear-Gaussian lower-bound MDP (docs/design.md §5): a check with an exact answer.
 
 ``s' = s + a / L + eps`` with ``eps ~ N(0, sigma^2)`` and ``r(s, a) = -L_r |s + a / L|``.
 Undelayed, ``a = -L s`` earns 0 per step. Under a constant delay of ``d`` steps the best

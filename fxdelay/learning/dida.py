@@ -1,6 +1,6 @@
 """DIDA for trading: DAgger-style imitation of the undelayed expert under the delay.
 
-The market is exogenous, so no environment is stepped (DESIGN.md §3):
+The market is exogenous, so no environment is stepped (docs/design.md §3):
 
 - the expert's label for every minute and every history of previous actions is one
   batched prediction (``Expert.label_table``);

@@ -1,7 +1,7 @@
 """A DIDA training run on the real market, with what it keeps on disk.
 
 Keeping every iteration's forest is what makes a naive implementation cost hours
-and tens of GB (DESIGN.md, issue 6). What selection, heatmaps and reports need is
+and tens of GB (docs/design.md §4, issue 6). What selection, heatmaps and reports need is
 each iteration's *action table* on the training, validation and test years (int8,
 a few MB compressed), so those are computed while the model is in memory. Of the
 models, the boosted imitator keeps its one booster (every iteration is a prefix of

@@ -2,7 +2,7 @@
 
 Orders do not move the price, so one pass over history gives the transition of
 every (position, action) pair, and ``Q(s, pos, a) = Q~(s, a) - |a - pos| cost(s)``
-(DESIGN.md §3): only ``Q~`` is learned, one regressor per action, each fitted on
+(docs/design.md §3): only ``Q~`` is learned, one regressor per action, each fitted on
 every minute. The target of iteration k is
 
     y_a(s_j) = a * ret_j + gamma * max_a' [Q~_{k-1}(s_{j+1}, a') - |a' - a| cost_{j+1}]
@@ -26,7 +26,7 @@ ACTION_VALUES = np.array([-1.0, 0.0, 1.0])
 
 @dataclass(frozen=True)
 class XGBParams:
-    """Hard regularisation by default: shallow trees, large leaves (DESIGN.md §6)."""
+    """Hard regularisation by default: shallow trees, large leaves (docs/design.md §6)."""
 
     n_estimators: int = 60
     max_depth: int = 4

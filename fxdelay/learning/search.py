@@ -1,8 +1,8 @@
 """A small, documented search over FQI settings, scored on the validation year only.
 
 Why a search at all: the first pipeline's experts made +3.42 and +0.71 % in 2019,
-below DESIGN.md §6's calibration, and their 2018 score swings by points from one FQI
-iteration to the next. Why this shape:
+below what a first throwaway prototype had made, and their 2018 score swings by points
+from one FQI iteration to the next (docs/design.md §6). Why this shape:
 
 - every candidate is trained on the training years and scored on the *validation*
   year (2018 by default) only; the test year is never read here;

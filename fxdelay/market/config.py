@@ -27,7 +27,7 @@ class MarketConfig:
     """How the market is replayed.
 
     ``spread`` is the constant ask-bid spread in price units (0.1 pip = 1e-5 by
-    default, DESIGN.md §6), or ``"data"`` to use the store's per-minute spread
+    default, docs/design.md §6), or ``"data"`` to use the store's per-minute spread
     column. ``delay_s`` is the execution delay as a duration: an order decided at a
     bar close is filled ``delay_s`` seconds later. Session times are UTC, the
     session is one episode: flat at its start, forced flat at its end.
@@ -38,7 +38,7 @@ class MarketConfig:
     2019-01-03 06:00, its P&L is that day's, and a year holds the sessions that start
     in it. The time-of-day feature keeps counting past midnight (22 ... 29.98 h), so
     it grows through the session as it does for a daytime one. With a constant
-    spread such hours flatter (DESIGN.md §6: real spreads are several pips around the
+    spread such hours flatter (docs/design.md §6: real spreads are several pips around the
     22:00 UTC rollover); ``spread="data"`` is the honest setting there.
     """
 

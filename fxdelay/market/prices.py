@@ -1,7 +1,7 @@
 """Intra-bar price models: the bid price at any instant, from minute bars or finer data.
 
 Minute bars do not say where the price was 10 s into a bar, so the fill price comes
-from an explicit model (DESIGN.md §2). Each model answers two questions for the
+from an explicit model (docs/design.md §2). Each model answers two questions for the
 instants ``minute m + offset`` on a whole grid at once:
 
 - ``known``: the latest price an observer at that instant can know. At a bar

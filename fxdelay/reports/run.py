@@ -126,7 +126,7 @@ def _html(
         f"{cfg.validation_year} only, see <code>fxdelay expert search</code>). "
         "Returns are simple, in % of the invested amount, spread included. "
         f"The default spread is {cfg.market.spread} price units; real Dukascopy quotes for two "
-        "2019 days have a median spread of 0.30 pip over 07-17 UTC (DESIGN.md §7), so see the "
+        "2019 days have a median spread of 0.30 pip over 07-17 UTC (docs/design.md §7), so see the "
         "spread table for what the edge is worth at realistic costs.</p>",
         "<h2>Summary: returns with 95 % intervals, and what DIDA's margin is made of</h2>",
         "<p>(a) is what the delay costs the expert; (b) is what an imitator trained by the same "

@@ -1,4 +1,4 @@
-"""How a grid of independent jobs runs: in this process, or as Ray tasks (DESIGN.md §8).
+"""How a grid of independent jobs runs: in this process, or as Ray tasks (docs/design.md §8).
 
 A :class:`Job` is a picklable (function, config, folder name) triple; a runner executes the
 jobs whose folder has no finished manifest yet and reads back the others, so an interrupted
