@@ -69,10 +69,27 @@ BUDGETS: tuple[int, ...] = (50_000, 100_000, 200_000)
 #: DIDA's imitation variants on HalfCheetah: label -> folder (today's DIDA is
 #: ``halfcheetah-dida``, read at the variants' budget).
 VARIANTS: dict[str, str] = {
+    "mse, rerun with this code (fused Adam)": "hc-mse-20it",
     "critic (a)": "hc-critic-20it",
     "gaussian (b)": "hc-gaussian-20it",
     "belief (c)": "hc-belief-20it",
 }
+
+
+#: The Pendulum delay sweep: delay -> method -> (folder, method); every method read at
+#: :data:`DELAY_BUDGET` own steps (delay 5 comes from the main Pendulum folders).
+DELAY_BUDGET = 100_000
+DELAY_SWEEP_DELAYS: tuple[int, ...] = (0, 2, 5, 10, 15)
+
+
+def delay_sources(delay: int) -> dict[str, tuple[str, str]]:
+    if delay == 5:
+        return {
+            "DIDA": ("pendulum-dida10", "dida"),
+            "A-TRPO": ("trpo-Pendulum-v1-100000", "a-trpo"),
+            "M-TRPO": ("trpo-Pendulum-v1-100000", "m-trpo"),
+        }
+    return {m: ("pendulum-delays", m.lower()) for m in ("DIDA", "A-TRPO", "M-TRPO")}
 
 
 @dataclass(frozen=True)
@@ -258,8 +275,8 @@ def variant_rows(root: Path, budget: int = 200_000) -> list[dict[str, Any]]:
     """Today's DIDA and each imitation variant on HalfCheetah at ``budget`` own steps."""
     task = "HalfCheetah-v5-d5"
     base = read_curves(root, "halfcheetah-dida", task, "dida")
-    rows = []
-    if base is None:
+    rows: list[dict[str, Any]] = []
+    if base is None or not base.at(budget):
         return rows
     ref = base.at(budget)
     rows.append({"variant": "mse (today's DIDA)", "folder": base.folder, "normalised": ref})
@@ -300,6 +317,145 @@ def variants_markdown(rows: Sequence[Mapping[str, Any]], budget: int = 200_000) 
     return "\n".join(lines) + "\n"
 
 
+def delay_rows(root: Path) -> list[dict[str, Any]]:
+    """Per delay and method: the return at :data:`DELAY_BUDGET` own steps, per seed, and
+    the references (undelayed, naive) of the same seeds."""
+    rows = []
+    for d in DELAY_SWEEP_DELAYS:
+        task = f"Pendulum-v1-d{d}"
+        for label, (folder, method) in delay_sources(d).items():
+            c = read_curves(root, folder, task, method)
+            if c is None:
+                continue
+            raw = {s: v[DELAY_BUDGET] for s, v in c.scores.items() if DELAY_BUDGET in v}
+            if not raw:
+                continue
+            rows.append(
+                {
+                    "delay": d,
+                    "method": label,
+                    "folder": folder,
+                    "returns": raw,
+                    "normalised": c.at(DELAY_BUDGET),
+                    "naive": {s: c.references[s]["naive"] for s in raw},
+                    "undelayed": {s: c.references[s]["undelayed"] for s in raw},
+                }
+            )
+    return rows
+
+
+def delay_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
+    lines = [
+        "| delay | method | own env steps | seeds | return (mean ± std) | normalised | "
+        "expert, naive | expert, undelayed | folder |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        ret = list(r["returns"].values())
+        m, sd = mean_std(ret)
+        lines.append(
+            f"| {r['delay']} | {r['method']} | {DELAY_BUDGET:,} | {len(ret)} | "
+            f"{m:.1f} ± {sd:.1f} | {_fmt_ms(list(r['normalised'].values()))} | "
+            f"{np.mean(list(r['naive'].values())):.1f} | "
+            f"{np.mean(list(r['undelayed'].values())):.1f} | `{r['folder']}/` |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def plot_delays(rows: Sequence[Mapping[str, Any]], path: Path) -> Path:
+    """Return at the fixed budget against the delay, mean ± std (ddof 1) over seeds."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4.3))
+    for label in dict.fromkeys(r["method"] for r in rows):
+        rs = [r for r in rows if r["method"] == label]
+        x = [r["delay"] for r in rs]
+        ms = [mean_std(list(r["returns"].values())) for r in rs]
+        ax.errorbar(
+            x,
+            [m for m, _ in ms],
+            yerr=[0 if math.isnan(s) else s for _, s in ms],
+            marker="o",
+            capsize=3,
+            label=f"{label} ({DELAY_BUDGET:,} own steps)",
+        )
+    ref = {}
+    for r in rows:
+        ref.setdefault(r["delay"], r)
+    xs = sorted(ref)
+    ax.plot(xs, [np.mean(list(ref[d]["naive"].values())) for d in xs], "r:", label="expert, naive")
+    ax.plot(
+        xs,
+        [np.mean(list(ref[d]["undelayed"].values())) for d in xs],
+        "k--",
+        label="expert, undelayed",
+    )
+    ax.set(
+        xlabel="delay (steps)",
+        ylabel="mean episode return (held-out test episodes)",
+        title="Pendulum-v1: return vs delay, fixed hyper-parameters",
+    )
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+START, END = "<!-- control-comparison:start -->", "<!-- control-comparison:end -->"
+
+
+def summary_paragraph(payload: Mapping[str, Any]) -> str:
+    """One paragraph (Markdown) of the equal-budget verdicts, from :func:`render`'s payload:
+    per task, at the largest budget both DIDA and a baseline reached, DIDA − baseline."""
+    by_key = {(r["task"], r["method"], r["own_steps"]): r for r in payload["equal_budget"]}
+    parts = []
+    for task in dict.fromkeys(r["task"] for r in payload["equal_budget"]):
+        bits = []
+        for label in dict.fromkeys(
+            r["method"] for r in payload["equal_budget"] if r["task"] == task
+        ):
+            if label == "DIDA":
+                continue
+            budgets = [
+                b for b in BUDGETS if (task, label, b) in by_key and (task, "DIDA", b) in by_key
+            ]
+            if not budgets:
+                continue
+            b = budgets[-1]
+            r, dr = by_key[(task, label, b)], by_key[(task, "DIDA", b)]
+            bits.append(
+                f"{label} {_fmt_ms(list(r['normalised'].values()))} ({len(r['seeds'])} seeds) "
+                f"against DIDA {_fmt_ms(list(dr['normalised'].values()))} "
+                f"({len(dr['seeds'])} seeds) at {b // 1000}k own steps, DIDA − {label} "
+                f"{_fmt_diff(r['dida_minus'])}"
+            )
+        if bits:
+            parts.append(f"**{task.replace('-d5', '')}** (delay 5): " + "; ".join(bits) + ".")
+    head = (
+        "Normalised scores (0 = random actions, 1 = the undelayed expert; mean ± std over "
+        "seeds, ddof 1), each method at its own environment steps; differences paired by "
+        "seed with a 95 % t interval. "
+    )
+    return head + " ".join(parts)
+
+
+def write_paragraph(doc: Path, text: str) -> bool:
+    """Replace what stands between :data:`START` and :data:`END` in ``doc`` (False: no markers)."""
+    body = doc.read_text()
+    if START not in body or END not in body:
+        return False
+    pre, rest = body.split(START, 1)
+    _, post = rest.split(END, 1)
+    doc.write_text(f"{pre}{START}\n{text}\n{END}{post}")
+    return True
+
+
 def render(root: Path) -> dict[str, Any]:
     """Write ``comparison.md``, ``comparison.json`` and one figure per task under ``root``."""
     data = load_comparison(root)
@@ -308,11 +464,16 @@ def render(root: Path) -> dict[str, Any]:
         t: str(plot_comparison(t, m, root / f"comparison-{t}.png").name) for t, m in data.items()
     }
     vrows = variant_rows(root)
+    drows = delay_rows(root)
     md = ["## Equal-budget comparison (issue 21)", "", equal_budget_markdown(rows)]
+    if drows:
+        figs["delays"] = plot_delays(drows, root / "comparison-Pendulum-delays.png").name
+        md += ["## Pendulum: return vs delay", "", delay_markdown(drows)]
     if vrows:
         md += ["## DIDA's imitation variants (issue 22)", "", variants_markdown(vrows)]
     (root / "comparison.md").write_text("\n".join(md))
-    payload = {"equal_budget": rows, "variants": vrows, "figures": figs}
+    payload = {"equal_budget": rows, "delays": drows, "variants": vrows, "figures": figs}
+    payload["paragraph"] = summary_paragraph(payload)
     write_json_atomic(root / "comparison.json", payload)
     return payload
 
@@ -325,8 +486,16 @@ def main(argv: list[str] | None = None) -> int:
         default="docs/results/control",
         help="folder of the committed sweep folders (default docs/results/control)",
     )
+    p.add_argument(
+        "--doc",
+        default="docs/control.md",
+        help="Markdown file whose control-comparison block gets the summary paragraph "
+        "(default docs/control.md; skipped when it has no markers)",
+    )
     a = p.parse_args(argv)
     out = render(Path(a.root))
+    if Path(a.doc).is_file() and write_paragraph(Path(a.doc), out["paragraph"]):
+        print(f"updated the summary paragraph in {a.doc}")
     print((Path(a.root) / "comparison.md").read_text())
     print(f"figures: {', '.join(out['figures'].values())}")
     return 0

@@ -1,0 +1,97 @@
+"""fxdelay.control.compare on hand-made sweep folders: per-seed normalisation, the paired
+difference and its t interval worked by hand, budgets a method did not reach, the
+summary paragraph's block, and the whole render."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from pathlib import Path
+
+import pytest
+from scipy import stats
+
+from fxdelay.control import compare
+
+
+def _folder(root: Path, folder: str, task: str, rows: list[tuple], refs: dict) -> None:
+    base = root / folder / task
+    base.mkdir(parents=True)
+    with open(base / "curves.csv", "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["method", "seed", "x_steps", "own_steps", "score"])
+        w.writerows(rows)
+    seeds = sorted(refs)
+    payload = {
+        "seeds": seeds,
+        "references": {k: [refs[s][k] for s in seeds] for k in ("undelayed", "naive", "random")},
+    }
+    (base / "results.json").write_text(json.dumps(payload))
+
+
+REFS = {
+    0: {"undelayed": 100.0, "naive": 10.0, "random": 0.0},
+    1: {"undelayed": 200.0, "naive": 20.0, "random": 0.0},
+    2: {"undelayed": 100.0, "naive": 0.0, "random": -100.0},
+}
+
+
+@pytest.fixture
+def root(tmp_path: Path) -> Path:
+    task = "HalfCheetah-v5-d5"
+    dida = [
+        ("dida", s, 1_000_000 + k, k, v)
+        for s, k, v in (
+            (0, 50_000, 50.0),
+            (1, 50_000, 120.0),
+            (2, 50_000, 0.0),
+            (0, 100_000, 80.0),
+            (1, 100_000, 180.0),
+            (2, 100_000, 50.0),
+        )
+    ]
+    _folder(tmp_path, "halfcheetah-dida", task, dida, REFS)
+    base = [("a-sac", s, 50_000, 50_000, v) for s, v in ((0, 10.0), (1, 20.0), (2, -80.0))]
+    _folder(tmp_path, "asac-HalfCheetah-v5-50000", task, base, REFS)
+    return tmp_path
+
+
+def test_normalised_per_seed_and_paired_interval_by_hand(root: Path) -> None:
+    data = compare.load_comparison(root)
+    dida, asac = data["HalfCheetah-v5-d5"]["DIDA"], data["HalfCheetah-v5-d5"]["A-SAC"]
+    assert dida.x_offset == 1_000_000 and asac.x_offset == 0
+    # (score - random) / (undelayed - random), each seed with its own references
+    assert dida.at(50_000) == pytest.approx({0: 0.5, 1: 0.6, 2: 0.5})
+    assert asac.at(50_000) == pytest.approx({0: 0.1, 1: 0.1, 2: 0.1})
+    assert asac.at(100_000) == {}  # A-SAC never reached 100k: no row, no made-up value
+    d = compare.paired_difference(dida.at(50_000), asac.at(50_000))
+    diffs = [0.4, 0.5, 0.4]
+    mean = sum(diffs) / 3
+    sd = math.sqrt(sum((x - mean) ** 2 for x in diffs) / 2)  # ddof = 1
+    half = stats.t.ppf(0.975, 2) * sd / math.sqrt(3)
+    assert (d["n"], d["mean"], d["std"]) == (3, pytest.approx(mean), pytest.approx(sd))
+    assert (d["low"], d["high"]) == (pytest.approx(mean - half), pytest.approx(mean + half))
+    assert compare._fmt_diff(d).endswith("(beyond noise)")
+    assert "no detectable difference" in compare._fmt_diff({"mean": 0.1, "low": -0.1, "high": 0.3})
+    assert compare.mean_std([1.0, 3.0]) == (2.0, pytest.approx(math.sqrt(2)))
+    assert math.isnan(compare.mean_std([1.0])[1])
+
+
+def test_rows_budgets_and_render(root: Path) -> None:
+    rows = compare.equal_budget_rows(compare.load_comparison(root))
+    keys = [(r["method"], r["own_steps"]) for r in rows]
+    assert keys == [("DIDA", 50_000), ("A-SAC", 50_000), ("DIDA", 100_000)]
+    md = compare.equal_budget_markdown(rows)
+    assert "| HalfCheetah-v5-d5 | 50,000 | A-SAC | 3 | 0.10 ± 0.00 | +0.43" in md
+    doc = root / "doc.md"
+    doc.write_text(f"intro\n{compare.START}\nold text\n{compare.END}\nrest\n")
+    out = compare.render(root)
+    assert (root / "comparison.md").is_file() and (root / "comparison.json").is_file()
+    assert (root / "comparison-HalfCheetah-v5-d5.png").stat().st_size > 0
+    assert "DIDA − A-SAC +0.43" in out["paragraph"]
+    assert compare.write_paragraph(doc, out["paragraph"])
+    text = doc.read_text()
+    assert text.startswith("intro\n") and text.endswith("rest\n") and "old text" not in text
+    assert out["paragraph"] in text
+    assert not compare.write_paragraph(root / "comparison.md", "x")  # no markers: untouched
