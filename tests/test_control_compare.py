@@ -72,7 +72,7 @@ def test_normalised_per_seed_and_paired_interval_by_hand(root: Path) -> None:
     half = stats.t.ppf(0.975, 2) * sd / math.sqrt(3)
     assert (d["n"], d["mean"], d["std"]) == (3, pytest.approx(mean), pytest.approx(sd))
     assert (d["low"], d["high"]) == (pytest.approx(mean - half), pytest.approx(mean + half))
-    assert compare._fmt_diff(d).endswith("(beyond noise)")
+    assert compare._fmt_diff(d).endswith("(beyond noise, 3 paired seeds)")
     assert "no detectable difference" in compare._fmt_diff({"mean": 0.1, "low": -0.1, "high": 0.3})
     assert compare.mean_std([1.0, 3.0]) == (2.0, pytest.approx(math.sqrt(2)))
     assert math.isnan(compare.mean_std([1.0])[1])

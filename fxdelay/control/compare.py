@@ -176,7 +176,8 @@ def _fmt_diff(d: Mapping[str, Any]) -> str:
     if "low" not in d:
         return f"{d['mean']:+.2f} (1 seed, no interval)"
     verdict = "no detectable difference" if d["low"] <= 0 <= d["high"] else "beyond noise"
-    return f"{d['mean']:+.2f} [{d['low']:+.2f}, {d['high']:+.2f}] ({verdict})"
+    n = f", {d['n']} paired seeds" if "n" in d else ""
+    return f"{d['mean']:+.2f} [{d['low']:+.2f}, {d['high']:+.2f}] ({verdict}{n})"
 
 
 def load_comparison(root: Path) -> dict[str, dict[str, Curves]]:
