@@ -3,7 +3,8 @@
 Run: ``python benchmarks/bench_backtest.py`` (uses the store in ./data or $FXDELAY_DATA;
 import the series first). Prints the feature-table build time, the vectorised
 backtest's time and bars/s, and its ratio against stepping ``FXTradingEnv`` and
-against backtesting.py replaying the same positions, with the P&L shown equal.
+against backtesting.py replaying the same positions, with the P&L shown equal. Writes
+the figures with the machine's facts to ``docs/results/bench/backtest.json``.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ import warnings
 
 import numpy as np
 import pandas as pd
-from timing import timed
+from timing import timed, write_result
 
 from fxdelay.backtest import run_backtest
 from fxdelay.market import MarketConfig, build_market
@@ -114,6 +115,14 @@ def main() -> None:
         f"vectorised backtest from a policy table: {t_bt:.3f} s = {bars / t_bt:,.0f} bars/s "
         f"({res.stats['# Trades']} trades, return {res.stats['Return [%]']:+.2f} %)"
     )
+    figures = {
+        "year": YEAR,
+        "decisions": bars,
+        "market_build_s": t_build,
+        "feature_tables_s": t_feat,
+        "backtest_s": t_bt,
+        "backtest_bars_per_s": bars / t_bt,
+    }
     # a full day-year of 24 h bars, for the ~372k-bar figure
     cfg24 = MarketConfig(session_start="00:00", session_end="24:00", min_session_coverage=0.3)
     m24 = build_market(cfg24, YEAR)
@@ -122,6 +131,8 @@ def main() -> None:
         f"vectorised backtest, 24 h sessions ({m24.n_days * m24.steps:,} decisions): {t24:.3f} s = "
         f"{m24.n_days * m24.steps / t24:,.0f} bars/s"
     )
+    figures["backtest_24h_decisions"] = m24.n_days * m24.steps
+    figures["backtest_24h_bars_per_s"] = m24.n_days * m24.steps / t24
     days = 20
     t_env, env_total = bench_env(market, table, days)
     env_rate = days * market.steps / t_env
@@ -129,6 +140,8 @@ def main() -> None:
         f"gymnasium FXTradingEnv, {days} days stepped: {env_rate:,.0f} steps/s -> vectorised is "
         f"{(bars / t_bt) / env_rate:,.0f}x faster"
     )
+    figures["env_steps_per_s"] = env_rate
+    figures["vectorised_over_env"] = (bars / t_bt) / env_rate
     ours_env = res.frame["reward"].to_numpy()[: days * market.steps].sum()
     print(f"  same rewards: env {env_total:.12f} vs engine {ours_env:.12f}")
     bdays = 20
@@ -141,6 +154,10 @@ def main() -> None:
         f"  gross P&L, fraction of notional: backtesting.py {theirs:.9f} vs fxdelay {ours:.9f} "
         f"(difference {abs(theirs - ours):.2e})"
     )
+    figures["backtesting_py_bars_per_s"] = bdays * market.steps / t_btpy
+    figures["vectorised_over_backtesting_py"] = (bars / t_bt) / (bdays * market.steps / t_btpy)
+    figures["backtesting_py_pnl_difference"] = abs(theirs - ours)
+    write_result("backtest", figures)
 
 
 if __name__ == "__main__":

@@ -14,7 +14,9 @@ One torch thread (the box is shared); the pretrained zoo experts must be present
   and optionally through ``torch.compile``. Each variant starts from the same weights;
   the imitation loss is the MSE on 10,000 held-out rows collected afterwards.
 
-Prints a table with the ratios and writes ``reports/control/bench/bench.json``.
+Prints a table with the ratios and writes them with the machine's facts to
+``docs/results/bench/control.json``. Spreads over seeds are sample standard deviations
+(ddof = 1).
 """
 
 from __future__ import annotations
@@ -26,9 +28,8 @@ import time
 import numpy as np
 import torch
 from scipy.stats import bootstrap
+from timing import write_result
 
-from fxdelay.common.manifest import library_versions, write_json_atomic
-from fxdelay.common.paths import reports_dir
 from fxdelay.control.dida import DIDA, DIDAConfig
 from fxdelay.control.envs import TaskSpec
 from fxdelay.control.experts import Expert, default_expert_spec, load_expert
@@ -205,21 +206,12 @@ def main() -> None:
             "mse_ratio_geomean_ci95": [lo, hi],
         }
         print(
-            f"  {label:42s} {secs.mean():5.2f} ± {secs.std():4.2f} s  x{base / secs.mean():4.1f}"
-            f"   held-out MSE {mse.mean():.5f} ± {mse.std():.5f}"
-            f" (ratio to before {ratio.mean():.2f} ± {ratio.std():.2f}, geometric mean"
+            f"  {label:42s} {secs.mean():5.2f} ± {secs.std(ddof=1):4.2f} s  x{base / secs.mean():4.1f}"
+            f"   held-out MSE {mse.mean():.5f} ± {mse.std(ddof=1):.5f}"
+            f" (ratio to before {ratio.mean():.2f} ± {ratio.std(ddof=1):.2f}, geometric mean"
             f" 95% CI [{lo:.2f}, {hi:.2f}])"
         )
-    write_json_atomic(
-        reports_dir() / "control" / "bench" / "bench.json",
-        {
-            "collect": collect,
-            "train": train,
-            "torch_threads": 1,
-            "versions": library_versions(),
-            "load_note": "2 cores shared with other work",
-        },
-    )
+    write_result("control", {"collect": collect, "train": train, "torch_threads": 1})
 
 
 if __name__ == "__main__":

@@ -14,7 +14,8 @@ is its own:
   ``min_samples_split=100``, sqrt features, one forest) for one iteration, and the
   ratio of the default Extra Trees iteration to it.
 
-Wall times depend on what else runs on the machine; CPU seconds less so.
+Wall times depend on what else runs on the machine; CPU seconds less so. Writes every
+case's figures with the machine's facts to ``docs/results/bench/learning.json``.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from timing import write_result
 
 
 def _markets(state: str | None = None):
@@ -171,6 +173,8 @@ def main() -> None:
             f"vs {p['model_mb']:.1f} MB, held-out agreement (own path) "
             f"{e[-1]['agreement_own_path']:.3f} vs {p['agreement_own_path']:.3f}"
         )
+    if results:
+        write_result("learning", results)
 
 
 if __name__ == "__main__":

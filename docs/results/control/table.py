@@ -1,48 +1,19 @@
 """The at-scale table of issue 13 from every sweep folder's summary.csv here (run after
-collect.sh): per task, method, budget and folder, mean ± std over seeds of the final score,
-the normalised final (alg - random) / (undelayed expert - random), and the references.
-Writes table.md beside this file and prints it."""
+collect.sh): per task, method, budget and folder, mean ± sample std (ddof = 1) over seeds
+of the final score, the normalised final (alg - random) / (undelayed expert - random), and
+the references; a single seed says "1 seed" and a baseline with a smaller budget than
+DIDA's says so in its row. It is the publish command's ``control.table`` block
+(``python -m fxdelay.reports.publish`` renders it into docs/control.md), written to
+table.md beside this file and printed."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-import pandas as pd
+from fxdelay.reports.blocks import control_table
+from fxdelay.reports.publish import Results
 
 here = Path(__file__).resolve().parent
-frames = []
-for f in sorted(here.glob("*/summary.csv")):
-    d = pd.read_csv(f)
-    d["folder"] = f.parent.name
-    frames.append(d)
-df = pd.concat(frames)
-
-
-def ms(x: pd.Series, fmt: str = "{:.1f}") -> str:
-    return (fmt + " ± " + fmt).format(x.mean(), x.std(ddof=0))
-
-
-rows, keys = [], []
-for (env, method, steps, folder), g in df.groupby(["env", "method", "env_steps", "folder"]):
-    rows.append(
-        {
-            "task": env,
-            "method": method.upper(),
-            "own env steps": f"{steps:,}",
-            "seeds": len(g),
-            "expert, undelayed": ms(g.expert_undelayed),
-            "expert, naive": ms(g.expert_naive),
-            "random": ms(g.random),
-            "final": ms(g.final),
-            "normalised": ms(g.final_normalised, "{:.2f}"),
-            "folder": f"`{folder}/`",
-        }
-    )
-    keys.append((env, method, steps))
-order = sorted(range(len(rows)), key=lambda i: keys[i])
-table = pd.DataFrame([rows[i] for i in order])
-cols = list(table.columns)
-lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
-lines += ["| " + " | ".join(str(v) for v in r) + " |" for r in table.itertuples(index=False)]
-(here / "table.md").write_text("\n".join(lines) + "\n")
-print("\n".join(lines))
+text = control_table(Results(here.parent))
+(here / "table.md").write_text(text + "\n")
+print(text)

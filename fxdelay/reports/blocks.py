@@ -1,0 +1,746 @@
+"""The renderers of the published blocks: one function per block, registered by name in
+:data:`fxdelay.reports.publish.BLOCKS`.
+
+Each takes the committed results (:class:`fxdelay.reports.publish.Results`, reading
+``docs/results/``) and returns Markdown. Conventions (:mod:`fxdelay.reports.wording`):
+intervals print as ``estimate [low, high]``, a comparison's words come from its
+interval, a spread over seeds is the sample std (ddof = 1), one seed says "1 seed".
+"""
+
+from __future__ import annotations
+
+import re
+from typing import TYPE_CHECKING
+
+import numpy as np
+import pandas as pd
+
+from fxdelay.reports.wording import (
+    STD_NOTE,
+    ci_text,
+    interval,
+    md_table,
+    p_text,
+    paired_t_interval,
+    seeds_text,
+    verdict,
+)
+
+if TYPE_CHECKING:  # pragma: no cover
+    from fxdelay.reports.publish import Results
+
+TRADING = "trading_2019"
+DECOMPOSITION = f"{TRADING}/decomposition_5seeds.csv"
+STATS = f"{TRADING}/stats_5seeds.csv"
+LATENCY = f"{TRADING}/latency.csv"
+SPREADS = (f"{TRADING}/spreads_retrained.csv", f"{TRADING}/spreads_replayed.csv")
+
+_CI = re.compile(r"^\s*([+-]?[\d.]+) \[([+-]?[\d.]+), ([+-]?[\d.]+)\]\s*$")
+
+# decomposition column -> (label, (minuend, subtrahend) in the stats file)
+POLICIES = {
+    "expert": ("expert, 0 s", "expert"),
+    "naive": ("expert naive, 10 s", "naive"),
+    "imitator0": ("imitator@0 s, naive 10 s", "imitator0"),
+    "dida": ("DIDA, 10 s", "dida"),
+}
+TERMS = {
+    "delay_cost": ("(a) delay cost", ("expert", "naive")),
+    "imitation_effect": ("(b) imitation effect", ("imitator0", "naive")),
+    "adaptation_effect": ("(c) delay adaptation", ("dida", "imitator0")),
+    "dida_minus_naive": ("DIDA − naive", ("dida", "naive")),
+    "dida_minus_expert": ("DIDA − expert", ("dida", "expert")),
+}
+
+
+def _parse_ci(cell: str, p: float = float("nan")):
+    m = _CI.match(str(cell))
+    if not m:
+        raise ValueError(f"{cell!r} is not 'estimate [low, high]'")
+    return interval(*map(float, m.groups()), p)
+
+
+class _Decomposition:
+    """The five-seed decomposition: every policy's and term's interval per seed and for
+    the seed-mean policy, and the exact per-seed estimates from the stats file."""
+
+    def __init__(self, results: Results) -> None:
+        d = results.csv(DECOMPOSITION)
+        d["seed"] = d["seed"].astype(str)
+        d = d[d["seed"] != "mean ± std"].set_index("seed")
+        self.seeds = [s for s in d.index if s != "mean"]
+        stats = results.csv(STATS).set_index("policy")["Return [%]"]
+        self.ret = {(k, s): float(stats[f"{k}_seed{s}"]) for k in POLICIES for s in self.seeds}
+        self.reference = {k: float(stats[k]) for k in ("short", "long", "flat") if k in stats}
+        self.iv = {}
+        for col in (*POLICIES, *TERMS):
+            for s in [*self.seeds, "mean"]:
+                p = d.loc[s, f"{col} p"] if f"{col} p" in d.columns else float("nan")
+                self.iv[(col, s)] = _parse_ci(d.loc[s, col], float(p))
+
+    def per_seed(self, col: str) -> list[float]:
+        if col in POLICIES:
+            return [self.ret[(col, s)] for s in self.seeds]
+        a, b = TERMS[col][1]
+        return [self.ret[(a, s)] - self.ret[(b, s)] for s in self.seeds]
+
+
+def trading_decomposition(results: Results) -> str:
+    """The full per-seed table of statistics.md."""
+    dec = _Decomposition(results)
+    cols = [*POLICIES, "delay_cost", "imitation_effect", "adaptation_effect", "dida_minus_naive"]
+    header = ["seed"] + [POLICIES[c][0] if c in POLICIES else TERMS[c][0] for c in cols]
+    rows = []
+    for s in [*dec.seeds, "mean"]:
+        label = "seed-mean policy" if s == "mean" else s
+        rows.append([label] + [ci_text(dec.iv[(c, s)], p=c in TERMS) for c in cols])
+    n = len(dec.seeds)
+    rows.append([f"mean ± std over {n} seeds"] + [seeds_text(dec.per_seed(c)) for c in cols])
+    return (
+        md_table(header, rows)
+        + f"\n\n{STD_NOTE}; intervals are 95 % day-block bootstrap intervals."
+    )
+
+
+def trading_headline(results: Results) -> str:
+    """The README's results: the seed-mean policies and the terms that answer the question."""
+    dec = _Decomposition(results)
+    n = len(dec.seeds)
+    rows = [
+        [POLICIES[c][0], ci_text(dec.iv[(c, "mean")]), seeds_text(dec.per_seed(c))]
+        for c in ("expert", "naive", "dida")
+    ]
+    for c in ("delay_cost", "adaptation_effect", "dida_minus_naive"):
+        rows.append([TERMS[c][0], verdict(dec.iv[(c, "mean")]), seeds_text(dec.per_seed(c))])
+    head = ["2019, % of the invested amount", "seed-mean policy [95 % interval]", f"over {n} seeds"]
+    return md_table(head, rows) + f"\n\n{STD_NOTE}. From `docs/results/{DECOMPOSITION}`."
+
+
+def trading_findings(results: Results) -> str:
+    """What the decomposition says, in words chosen by its intervals."""
+    dec = _Decomposition(results)
+    n = len(dec.seeds)
+
+    def alone(col: str) -> int:
+        return sum(dec.iv[(col, s)].excludes_zero for s in dec.seeds)
+
+    below = sum(x < 0 for x in dec.per_seed("dida_minus_naive"))
+    out = [
+        f"- (a) What the 10-s delay costs the expert: {verdict(dec.iv[('delay_cost', 'mean')])} "
+        f"(p = {p_text(dec.iv[('delay_cost', 'mean')].p_value)}; its interval excludes 0 on "
+        f"{alone('delay_cost')} of {n} seeds on their own).",
+        f"- (b) Imitation alone (the 0-s imitator replayed under the delay, minus the naive "
+        f"expert): {verdict(dec.iv[('imitation_effect', 'mean')])}.",
+        f"- (c) Latency won back by training under the delay (DIDA minus that imitator): "
+        f"{verdict(dec.iv[('adaptation_effect', 'mean')])}.",
+        f"- DIDA − naive expert: {verdict(dec.iv[('dida_minus_naive', 'mean')])}; DIDA's point "
+        f"estimate is below the naive expert's on {below} of {n} seeds.",
+        f"- DIDA − expert without delay: {verdict(dec.iv[('dida_minus_expert', 'mean')])}.",
+    ]
+    if dec.reference:
+        ref = ", ".join(f"always {k} {v:+.2f} %" for k, v in dec.reference.items())
+        out.append(f"- References (one run each, no interval in the file): {ref}.")
+    return "\n".join(out)
+
+
+def trading_latency(results: Results) -> str:
+    """The cost-of-latency curve: naive expert and DIDA per delay, seed-mean policies."""
+    d = results.csv(LATENCY)
+    d["seed"] = d["seed"].astype(str)
+    seeds = sorted(s for s in d["seed"].unique() if s != "mean")
+    m = d[d["seed"] == "mean"].sort_values("delay_s")
+    rows = []
+    for r in m.itertuples(index=False):
+        rows.append(
+            [
+                f"{r.delay_s:g} s",
+                ci_text(interval(r.naive_return_pct, r.naive_ci_low, r.naive_ci_high)),
+                ci_text(interval(r.dida_return_pct, r.dida_ci_low, r.dida_ci_high)),
+                verdict(
+                    interval(
+                        r.dida_minus_naive,
+                        r.dida_minus_naive_ci_low,
+                        r.dida_minus_naive_ci_high,
+                        r.dida_minus_naive_p,
+                    )
+                ),
+            ]
+        )
+    head = ["delay", "expert naive (0 s: the expert)", "DIDA", "DIDA − naive"]
+    note = (
+        f"Seed-mean policies of seeds {' '.join(seeds)}, 2019, % of the invested amount, "
+        "95 % day-block bootstrap intervals; DIDA ran its full iterations at every delay."
+    )
+    return md_table(head, rows) + "\n\n" + note
+
+
+def trading_spreads(results: Results) -> str:
+    """Returns per spread: retrained per spread, and the 0.1-pip policies replayed."""
+    rows = []
+    for rel in SPREADS:
+        d = results.csv(rel)
+        d["seed"] = d["seed"].astype(str)
+        m = d[d["seed"] == "mean"]
+        for (spread, mode), g in m.groupby(["spread_pips", "mode"], sort=True):
+            by = {r.policy: r for r in g.itertuples(index=False)}
+
+            def cell(name: str, by: dict = by) -> str:
+                if name not in by:
+                    return "—"
+                r = by[name]
+                iv = interval(r.estimate, r.ci_low, r.ci_high, r.p_value)
+                return verdict(iv) if name.startswith("dida_minus") else ci_text(iv)
+
+            rows.append(
+                [
+                    f"{spread:g} pip",
+                    mode,
+                    cell("expert"),
+                    cell("naive"),
+                    cell("dida"),
+                    cell("dida_minus_naive"),
+                ]
+            )
+    head = ["spread", "policies", "expert, 0 s", "expert naive, 10 s", "DIDA, 10 s", "DIDA − naive"]
+    return md_table(head, rows) + (
+        "\n\nSeed-mean policies (seeds 0 1), 2019, % of the invested amount, 95 % day-block "
+        "bootstrap intervals. *retrained*: experts and DIDA trained at that spread; "
+        "*replayed*: the 0.1-pip policies at the higher cost."
+    )
+
+
+# --- the FQI search ---------------------------------------------------------------
+
+
+def fqi_search_findings(results: Results) -> str:
+    """The search's choice and what it rests on, from its per-iteration scores."""
+    s = results.csv("fqi_search/scores.csv")
+    k = 4
+    base = s[(s["gamma"] == 0.9) & (s["max_depth"] == 4) & (s["min_child_weight"] == 2000)]
+
+    def plateau(g: pd.DataFrame) -> pd.Series:
+        """Per seed: mean of iterations k-2..k (the search's score)."""
+        g = g[(g["iteration"] >= k - 2) & (g["iteration"] <= k)]
+        return g.groupby("seed")["validation_return_pct"].mean()
+
+    def best(g: pd.DataFrame) -> pd.Series:
+        return g[g["iteration"] <= k].groupby("seed")["validation_return_pct"].max()
+
+    ret = base[base["state"] == "returns"]
+    lags60 = base[(base["state"] == "lags") & (base["window"] == 60)]
+    both = base[base["state"] == "lags+returns"]
+    pr, pl = plateau(ret), plateau(both)
+    windows = []
+    for w in sorted(base["window"].unique(), reverse=True):
+        p = plateau(base[(base["state"] == "lags") & (base["window"] == w)])
+        if len(p):
+            windows.append(f"{w}: {seeds_text(p.values, 1)}")
+    first = ret[ret["seed"] == 0].drop_duplicates("iteration").sort_values("iteration")
+    br, bl = best(ret), best(lags60)
+    out = [
+        f'- Chosen: state "returns", {k} FQI iterations, plateau score (mean of iterations '
+        f"{k - 2}-{k} on 2018) {seeds_text(pr.values)} % over seeds "
+        f"{', '.join(map(str, pr.index))} ({STD_NOTE}).",
+        f"- Per seed: returns {' / '.join(f'{v:+.2f}' for v in pr.values)} (seeds "
+        f'{" / ".join(map(str, pr.index))}); "lags+returns" '
+        f"{' / '.join(f'{v:+.2f}' for v in pl.values)} (seed {' / '.join(map(str, pl.index))} only).",
+        f"- With the raw lags as the state, the window matters (plateau score by window): "
+        f"{'; '.join(windows)}.",
+        f'- With "returns" the 2018 score falls as FQI iterations are added (seed 0, '
+        f"iterations 1-{int(first['iteration'].max())}: "
+        f"{', '.join(f'{v:+.2f}' for v in first['validation_return_pct'])}), so fewer are better.",
+        f"- The best of the first {k} iterations on 2018 (what the pipeline keeps), seeds "
+        f"{' / '.join(map(str, br.index))}: returns {' / '.join(f'{v:+.2f}' for v in br.values)} %, "
+        f"60 raw lags {' / '.join(f'{v:+.2f}' for v in bl.values)} %.",
+    ]
+    return "\n".join(out)
+
+
+# --- control ----------------------------------------------------------------------
+
+_METHOD = {
+    "dida": "DIDA",
+    "a-sac": "A-SAC",
+    "m-sac": "M-SAC",
+    "a-trpo": "A-TRPO",
+    "m-trpo": "M-TRPO",
+}
+
+
+def _control(results: Results) -> pd.DataFrame:
+    frames = []
+    for f in results.glob("control/*/summary.csv"):
+        d = pd.read_csv(f)
+        d["folder"] = f.parent.name
+        frames.append(d)
+    if not frames:
+        from fxdelay.reports.publish import PublishError
+
+        raise PublishError(f"no control/*/summary.csv under {results.root}")
+    d = pd.concat(frames, ignore_index=True)
+    d["naive_normalised"] = (d["expert_naive"] - d["random"]) / (
+        d["expert_undelayed"] - d["random"]
+    )
+    return d
+
+
+def _main_dida(d: pd.DataFrame) -> dict[str, pd.DataFrame]:
+    """Per task, DIDA's main run: the most seeds, then the fewest steps, then the plainest
+    folder name (``halfcheetah-dida`` before ``halfcheetah-dida-buffer50``)."""
+    out = {}
+    for env, g in d[d["method"] == "dida"].groupby("env"):
+        keys = g.groupby("folder").agg(n=("seed", "size"), steps=("env_steps", "max"))
+        keys["len"] = [len(f) for f in keys.index]
+        folder = keys.sort_values(["n", "steps", "len"], ascending=[False, True, True]).index[0]
+        out[env] = g[g["folder"] == folder].sort_values("seed")
+    return out
+
+
+def _steps(n: float) -> str:
+    n = int(n)
+    return f"{n // 1000}k" if n % 1_000_000 else f"{n // 1_000_000}M"
+
+
+def control_table(results: Results) -> str:
+    """The at-scale table: every sweep folder's summary, ddof = 1, baselines' budgets."""
+    d = _control(results)
+    dida = _main_dida(d)
+    rows, keys = [], []
+    for (env, method, steps, folder), g in d.groupby(["env", "method", "env_steps", "folder"]):
+        name = _METHOD.get(method, method.upper())
+        if method != "dida" and env in dida:
+            own = int(dida[env]["env_steps"].max())
+            if steps < own:
+                name += f" ({_steps(steps)}-step budget against DIDA's {_steps(own)}: not a like-for-like comparison)"
+        n = len(g)
+        rows.append(
+            [
+                env,
+                name,
+                f"{int(steps):,}",
+                n,
+                seeds_text(g.expert_undelayed, 1, sign=False),
+                seeds_text(g.expert_naive, 1, sign=False),
+                seeds_text(g.random, 1, sign=False),
+                seeds_text(g.final, 1, sign=False),
+                seeds_text(g.final_normalised, 2, sign=False),
+                f"`{folder}/`",
+            ]
+        )
+        keys.append((env, method != "dida", method, steps, folder))
+    rows = [rows[i] for i in sorted(range(len(rows)), key=lambda i: keys[i])]
+    head = ["task", "method", "own env steps", "seeds", "expert, undelayed", "expert, naive",
+            "random", "final", "normalised", "folder"]  # fmt: skip
+    return md_table(head, rows) + f'\n\n{STD_NOTE}; a single seed says "1 seed".'
+
+
+def control_headline(results: Results) -> str:
+    """One sentence per task for the README: DIDA's and the naive expert's normalised score."""
+    d = _control(results)
+    rows = []
+    for env, g in _main_dida(d).items():
+        rows.append(
+            [
+                env,
+                f"{_steps(g.env_steps.max())}, {len(g)} seeds",
+                seeds_text(g.final_normalised, 2, sign=False),
+                seeds_text(g.naive_normalised, 2, sign=False),
+            ]
+        )
+    head = [
+        "task (delay 5 steps)",
+        "DIDA's own steps",
+        "DIDA, normalised",
+        "expert naive, normalised",
+    ]
+    return md_table(head, rows) + (
+        f"\n\nNormalised = (score − random) / (undelayed expert − random), per seed; {STD_NOTE}."
+    )
+
+
+def control_findings(results: Results) -> str:
+    """The comparisons the control page states, each with its interval over seeds."""
+    d = _control(results)
+    dida = _main_dida(d)
+    out = []
+    for env, g in dida.items():
+        iv = paired_t_interval(g.final_normalised - g.naive_normalised)
+        out.append(
+            f"- {env}: DIDA − naive expert (normalised, paired over {len(g)} seeds, 95 % t "
+            f"interval): {verdict(iv)}; per-seed DIDA finals "
+            f"{', '.join(f'{v:.2f}' for v in g.final_normalised)}."
+        )
+    for env, g in dida.items():
+        for (method, _folder), b in d[(d["env"] == env) & (d["method"] != "dida")].groupby(
+            ["method", "folder"]
+        ):
+            both = g.merge(b, on="seed", suffixes=("_d", "_b"))
+            if len(both) < 2:
+                continue
+            iv = paired_t_interval(both.final_normalised_b - both.final_normalised_d)
+            out.append(
+                f"- {env}: {_METHOD.get(method, method)} ({_steps(b.env_steps.max())} steps) − DIDA "
+                f"({_steps(g.env_steps.max())}), normalised, paired on seeds "
+                f"{', '.join(map(str, both.seed))}: {verdict(iv, 3)}."
+            )
+        for folder, v in d[(d["env"] == env) & (d["method"] == "dida")].groupby("folder"):
+            if folder == g.folder.iloc[0]:
+                continue
+            both = g.merge(v, on="seed", suffixes=("_d", "_v"))
+            if len(both) >= 2:
+                iv = paired_t_interval(both.final_normalised_v - both.final_normalised_d)
+                what = verdict(iv, 3)
+            else:
+                what = (
+                    f"{both.final_normalised_v.iloc[0]:.2f} against {both.final_normalised_d.iloc[0]:.2f} "
+                    "(1 seed: no interval)"
+                )
+            out.append(
+                f"- {env}: `{folder}/` ({_steps(v.env_steps.max())} steps) against `{g.folder.iloc[0]}/`, "
+                f"normalised, paired on seeds {', '.join(map(str, both.seed))}: {what}."
+            )
+    return "\n".join(out)
+
+
+BENCH_CONTROL = "bench/control.json"
+
+
+def _bench(results: Results, rel: str) -> tuple[dict, str]:
+    b = results.json(rel)
+    m = b["machine"]
+    load = m.get("load_average_1_5_15") or ["?"]
+    facts = (
+        f"`{b['command']}` at commit `{(b.get('commit') or 'unknown')[:10]}`, {b['measured_utc']}, "
+        f"{m['cores']} cores, load average {load[0]} when it finished, torch "
+        f"{m['versions'].get('torch', '?')}"
+    )
+    return b["figures"], facts
+
+
+def control_throughput(results: Results) -> str:
+    """Collection and training speed, before and after issue 13, from the benchmark file."""
+    f, facts = _bench(results, BENCH_CONTROL)
+    rows = []
+    for env, r in f["collect"].items():
+        rows.append(
+            [
+                f"{env} collection, imitator acting",
+                f"{r['before_steps_per_s']:,.0f} steps/s ({r['before_n_envs']} envs)",
+                f"{r['after_steps_per_s']:,.0f} steps/s ({r['after_n_envs']} envs)",
+                f"× {r['ratio']:.2f}",
+            ]
+        )
+    train = f["train"]
+    labels = list(train)
+    for label in labels[1:]:
+        t = train[label]
+        lo, hi = t["mse_ratio_geomean_ci95"]
+        rows.append(
+            [
+                f"training: {label}",
+                seeds_text(train[labels[0]]["seconds"], 2, sign=False) + " s",
+                seeds_text(t["seconds"], 2, sign=False) + " s",
+                f"× {t['speedup']:.2f}; held-out MSE / before {np.exp(np.mean(np.log(t['mse_ratio_vs_before']))):.2f} [{lo:.2f}, {hi:.2f}]",
+            ]
+        )
+    head = ["what", f"before ({labels[0]})", "after", "ratio"]
+    return md_table(head, rows) + (
+        f"\n\nMeasured by {facts}. Seconds are mean ± std over the training seeds (ddof = 1); "
+        "the MSE ratio is the geometric mean with its 95 % bootstrap interval over seeds "
+        "(1 inside the interval: no detectable difference in imitation loss)."
+    )
+
+
+def control_minibatch(results: Results) -> str:
+    """The minibatch choice in one sentence, with the bench's own ratios."""
+    f, _ = _bench(results, BENCH_CONTROL)
+    train = f["train"]
+    plain = next((v for k, v in train.items() if k.startswith("batch 256")), None)
+    default = next((v for k, v in train.items() if k.startswith("now")), None)
+    parts = []
+    if plain:
+        parts.append(f"× {plain['speedup']:.1f} faster training with plain Adam")
+    if default:
+        lo, hi = default["mse_ratio_geomean_ci95"]
+        parts.append(
+            f"× {default['speedup']:.1f} with the default `DIDA.train()` (fused Adam, inputs "
+            f"standardised once), held-out imitation loss ratio [{lo:.2f}, {hi:.2f}]"
+        )
+    return (
+        "256 rows at lr 4e-3 instead of the paper's 64 at 1e-3: "
+        + "; ".join(parts)
+        + (" (`docs/results/bench/control.json`).")
+    )
+
+
+# --- benchmarks ----------------------------------------------------------------------
+
+
+def bench_summary(results: Results) -> str:
+    """The headline figure of every benchmark file, with what it was measured on."""
+    rows = []
+    for path in results.glob("bench/*.json"):
+        rel = f"bench/{path.name}"
+        f, facts = _bench(results, rel)
+        for what, value in _bench_lines(path.stem, f):
+            rows.append([path.stem, what, value])
+        rows.append([path.stem, "measured by", facts])
+    return md_table(["benchmark", "what", "figure"], rows)
+
+
+def _bench_lines(name: str, f: dict) -> list[tuple[str, str]]:
+    if name == "data":
+        imp = f.get("import", {})
+        out = [
+            (f"import {k.replace('_', ' ')}", f"{v['rows_per_s']:,.0f} rows/s ({v['rows']:,} rows)")
+            for k, v in imp.items()
+            if isinstance(v, dict)
+        ]
+        for k in ("load_bars_one_year_ms", "load_bars_four_years_ms", "store_info_four_years_ms"):
+            if k in f:
+                out.append((k.removesuffix("_ms").replace("_", " "), f"{f[k]:.1f} ms"))
+        if "data_info_process" in f:
+            out.append(
+                ("`fxdelay data info` (process)", f"{f['data_info_process']['wall_s']:.2f} s")
+            )
+        return out
+    if name == "backtest":
+        return [
+            ("vectorised backtest, one year", f"{f['backtest_bars_per_s']:,.0f} bars/s ({f['decisions']:,} decisions)"),
+            ("against stepping the gym env", f"× {f['vectorised_over_env']:,.0f}"),
+            ("against backtesting.py", f"× {f['vectorised_over_backtesting_py']:,.0f} (P&L difference {f['backtesting_py_pnl_difference']:.1e})"),
+        ]  # fmt: skip
+    if name == "learning":
+        out = []
+        if "fqi-decomposed" in f:
+            out.append(
+                ("FQI iteration (3 regressors)", f"{f['fqi-decomposed']['s_per_iteration']:.1f} s")
+            )
+        if "fqi-nine-pairs" in f:
+            out.append(
+                (
+                    "FQI iteration, nine (position, action) pairs",
+                    f"{f['fqi-nine-pairs']['s_per_iteration']:.1f} s",
+                )
+            )
+        for case in ("dida-extra-trees", "dida-xgboost", "dida-paper"):
+            if case in f:
+                its = f[case]["iterations"]
+                wall = [r["fit_s"] + r["tables_s"] for r in its]
+                out.append(
+                    (
+                        f"{case} iteration (fit + tables)",
+                        f"{seeds_text(wall, 1, sign=False).replace(' (1 seed)', '')} s wall over {len(its)} iteration(s)",
+                    )
+                )
+        return out
+    if name == "control":
+        return [
+            (f"{env} collection", f"{r['after_steps_per_s']:,.0f} steps/s (× {r['ratio']:.2f})")
+            for env, r in f["collect"].items()
+        ]
+    return []
+
+
+def imitators_cost(results: Results) -> str:
+    """What a DIDA iteration costs per imitator, from ``benchmarks/bench_learning.py``."""
+    f, facts = _bench(results, "bench/learning.json")
+    rows = []
+    for case, label in (("dida-extra-trees", "Extra Trees (default params)"), ("dida-xgboost", "boosted (xgboost)"), ("dida-paper", "the paper's forest (raw lags, 200 trees)")):  # fmt: skip
+        if case not in f:
+            continue
+        its = f[case]["iterations"]
+        wall = [r["fit_s"] + r["tables_s"] for r in its]
+        cpu = [r["cpu_s"] for r in its]
+        last = its[-1]
+        rows.append(
+            [
+                label,
+                len(its),
+                f"{np.mean(wall):.1f}",
+                f"{np.mean(cpu):.1f}",
+                f"{last['model_mb']:.1f}",
+                f"{last.get('agreement_expert_path', float('nan')):.3f} / {last.get('agreement_own_path', float('nan')):.3f}",
+            ]
+        )
+    head = [
+        "imitator",
+        "iterations timed",
+        "wall s / iteration",
+        "CPU s / iteration",
+        "model MB",
+        "2018 agreement (expert path / own path), last iteration",
+    ]
+    return md_table(head, rows) + f"\n\nMeasured by {facts}."
+
+
+# --- the README's commands ---------------------------------------------------------
+
+TIMINGS = {
+    "main_job": "install, import and the default `fxdelay backtest --year 2019`, cold",
+    "backtest_cold": "the default `fxdelay backtest --year 2019`, cold (only the imported store)",
+    "backtest_warm": "`fxdelay backtest --year 2019` again (models reused)",
+    "tests": "the default test set",
+}
+
+
+def timing_commands(results: Results) -> str:
+    """How long the README's commands took, from ``docs/results/timing/*.json``."""
+    lines = []
+    for name, what in TIMINGS.items():
+        rel = f"timing/{name}.json"
+        if not results.exists(rel):
+            continue
+        t = results.json(rel)
+        f, m = t["figures"], t["machine"]
+        load = f.get("load_average_before") or ["?"]
+        tail = f" (its last line: `{f['last_line']}`)" if name == "tests" else ""
+        lines.append(
+            f"- {what}: **{f['wall_s'] / 60:.1f} min** wall, {f['cpu_s'] / 60:.1f} CPU-min, on "
+            f"{m['cores']} cores at load average {load[0]} before it started; "
+            f"measured {t['measured_utc'][:10]} at commit `{(t.get('commit') or '?')[:10]}`{tail}."
+        )
+    if not lines:
+        return "No timing has been committed yet (`docs/results/timing/`)."
+    return "\n".join(lines) + (
+        "\n\nMeasured with `python scripts/timed.py NAME -- COMMAND` (files in "
+        "`docs/results/timing/`); the machine was shared, so an idle one is faster."
+    )
+
+
+# --- fill models (scripts/fill_models.py) ---------------------------------------------
+
+FILL = "fill_models/fill_models.json"
+
+
+def _errors(results: Results) -> pd.DataFrame:
+    e = pd.DataFrame(results.json(FILL)["errors"])
+    e["kind"] = e["model"].str.replace(r":\d+$", "", regex=True)
+    return e
+
+
+def fill_models_errors(results: Results) -> str:
+    """How well each model places the +10 s fill against the real ticks, per tick day."""
+    e = _errors(results)
+    days = sorted(e["test_day"].dropna().unique())
+    fits = e[e["kind"] != "line residual sd vs bridge's predicted sd"]
+    groups = [
+        ("the open (no move)", fits["kind"] == "open (no move)"),
+        ("line", fits["kind"] == "line"),
+        ("calibrated, in sample", (fits["kind"] == "calibrated") & (fits["sample"] == "in")),
+        ("calibrated, out of sample (fit on the other day)", (fits["kind"] == "calibrated") & (fits["sample"] == "out")),
+        ("bridge (10 path seeds, mean)", fits["kind"] == "bridge"),
+        ("real ticks", fits["kind"] == "real ticks"),
+    ]  # fmt: skip
+    rows = []
+    for label, sel in groups:
+        g = fits[sel].groupby("test_day")[["rmse_pip", "slope"]].mean()
+        if g.empty:
+            continue
+        rows.append(
+            [label]
+            + [f"{g.loc[d, 'rmse_pip']:.3f}" if d in g.index else "—" for d in days]
+            + [" / ".join(f"{g.loc[d, 'slope']:.2f}" if d in g.index else "—" for d in days)]
+        )
+    sd = e[e["kind"] == "line residual sd vs bridge's predicted sd"].set_index("test_day")
+    head = (
+        ["model"]
+        + [f"RMSE {d[5:]} (pip)" for d in days]
+        + [f"slope {' / '.join(d[5:] for d in days)}"]
+    )
+    note = (
+        "RMSE of the fill at +10 s against the real Dukascopy bid, 07-17 UTC; slope = share "
+        "of the move from the previous close to the bar's close covered by +10 s."
+    )
+    if len(sd):
+        note += (
+            " The line's residual sd at +10 s is "
+            + ", ".join(
+                f"{sd.loc[d, 'rmse_pip']:.2f} pip on {d[5:]} (the bridge's own sd there: {sd.loc[d, 'bias_pip']:.2f})"
+                for d in days
+                if d in sd.index
+            )
+            + "."
+        )
+    return md_table(head, rows) + "\n\n" + note
+
+
+def fill_models_coefficients(results: Results) -> str:
+    """The calibrated model's coefficients at +10 s, fitted on each tick day."""
+    j = results.json(FILL)
+    parts = []
+    for day, c in j["cross_calibrations"].items():
+        k = c["knots_s"].index(10.0)
+        parts.append(
+            f"fitted on {', '.join(c['fitted_on']) or day}: a(1/6) = {c['coef_close_minus_open'][k]:+.2f}, "
+            f"b(1/6) = {c['coef_high_plus_low_minus_2open'][k]:+.2f}"
+        )
+    return (
+        "Calibrated fill `open + a(f) (close - open) + b(f) (high + low - 2 open)`, least "
+        "squares on the ticks at 5-s knots; at f = 1/6 (10 s): " + "; ".join(parts) + "."
+    )
+
+
+def fill_models_two_days(results: Results) -> str:
+    """The policies' P&L over the two tick days under each fill model, against the line."""
+    p = pd.DataFrame(results.json(FILL)["pnl_two_days"])
+    p["kind"] = p["model"].str.replace(r":\d+$", "", regex=True)
+    rows = []
+    for policy, g in p.groupby("policy", sort=False):
+        line = g[g["model"] == "line"]["return_bp"].iloc[0]
+        cells = [policy, f"{line:+.1f}"]
+        for kind in ("calibrated (fit on the other day)", "real ticks"):
+            r = g[g["model"] == kind]
+            if r.empty:
+                cells.append("—")
+                continue
+            r = r.iloc[0]
+            cells.append(
+                f"{r.return_bp:+.1f}; vs line: "
+                + verdict(interval(r.minus_line_bp, r.ci_low_bp, r.ci_high_bp, r.p_value), 1)
+            )
+        b = g[g["kind"] == "bridge"]["return_bp"]
+        cells.append(seeds_text(b, 1).replace("(1 seed)", "(1 path)") if len(b) else "—")
+        rows.append(cells)
+    head = ["policy", "line (bp)", "calibrated, fit on the other day (bp)", "real ticks (bp)", "bridge, mean ± sd over path seeds (bp)"]  # fmt: skip
+    return md_table(head, rows) + (
+        "\n\nbp of the invested amount over 2019-02-04/05; intervals are 95 % paired "
+        "bootstraps of model minus line over half-hour blocks; the bridge's ± is the sample "
+        "std over its 10 path seeds (ddof = 1)."
+    )
+
+
+def fill_models_latency(results: Results) -> str:
+    """The 2019 latency curve under the line and the calibrated fill, and DIDA at 10 s."""
+    c = pd.DataFrame(results.json(FILL)["latency_2019"])
+    rows = []
+    for r in c.itertuples(index=False):
+        lo, hi = r.ci_pct
+        extra = ""
+        if isinstance(getattr(r, "bridge_pct_mean_sd", None), list):
+            m, s = r.bridge_pct_mean_sd
+            extra = f"bridge {m:+.2f} ± {s:.2f} over path seeds"
+        rows.append(
+            [
+                r.seed,
+                r.policy,
+                f"{r.delay_s:g} s",
+                f"{r.line_pct:+.2f}",
+                f"{r.calibrated_pct:+.2f}",
+                verdict(interval(r.calibrated_minus_line_pct, lo, hi, r.p)),
+                extra,
+            ]
+        )
+    head = ["seed", "policy", "delay", "line %", "calibrated %", "calibrated − line (points)", ""]
+    naive = c[c["policy"] == "naive expert"].set_index(["seed", "delay_s"])
+    seeds = sorted(naive.index.get_level_values(0).unique())
+    cost = {
+        m: " / ".join(f"{naive.loc[(s, 0.0), m] - naive.loc[(s, 10.0), m]:.2f}" for s in seeds)
+        for m in ("line_pct", "calibrated_pct")
+    }
+    return md_table(head, rows) + (
+        "\n\n2019, % of the invested amount; intervals are 95 % paired day-block bootstraps "
+        f"of calibrated minus line on the same days. So 10 s cost the naive expert "
+        f"{cost['line_pct']} points under the line and {cost['calibrated_pct']} under the "
+        f"calibrated fill (seeds {' / '.join(map(str, seeds))})."
+    )

@@ -1,0 +1,108 @@
+"""Every published block in README.md and docs/ is what the publish command renders from
+the committed results, and a changed committed number makes that check fail."""
+
+from __future__ import annotations
+
+import shutil
+
+import pandas as pd
+import pytest
+
+from fxdelay.reports import publish
+from fxdelay.reports.wording import interval as iv
+from fxdelay.reports.wording import paired_t_interval, seeds_text, verdict
+
+REPO = publish.REPO
+RESULTS = REPO / "docs" / "results"
+
+
+def test_every_published_block_is_up_to_date():
+    stale = publish.stale_blocks(REPO)
+    assert not stale, (
+        "these blocks differ from what `python -m fxdelay.reports.publish` renders from "
+        f"docs/results/ (run it, or fix the results file): {stale}"
+    )
+
+
+def test_documents_use_known_blocks_and_some_exist():
+    names = set()
+    for doc in publish.documents(REPO):
+        names |= {m["name"] for m in publish.BLOCK.finditer(doc.read_text())}
+    assert names <= set(publish.BLOCKS)
+    assert {"trading.headline", "control.table", "trading.decomposition"} <= names
+
+
+def _copy_results(tmp_path):
+    dst = tmp_path / "results"
+    shutil.copytree(RESULTS, dst, ignore=shutil.ignore_patterns("trials", "*.png"))
+    return dst
+
+
+def test_changing_one_committed_number_makes_the_check_fail(tmp_path):
+    results = _copy_results(tmp_path)
+    assert publish.stale_blocks(REPO, results) == []
+    stats = results / "trading_2019" / "stats_5seeds.csv"
+    d = pd.read_csv(stats)
+    row = d.index[d["policy"] == "expert_seed0"][0]
+    d.loc[row, "Return [%]"] += 1.0  # one number, one seed
+    d.to_csv(stats, index=False)
+    stale = publish.stale_blocks(REPO, results)
+    assert any(s.endswith("trading.decomposition") for s in stale), stale
+    assert any(s.startswith("README.md") for s in stale), stale
+
+
+def test_changing_a_control_score_makes_the_check_fail(tmp_path):
+    results = _copy_results(tmp_path)
+    f = results / "control" / "walker2d-dida" / "summary.csv"
+    d = pd.read_csv(f)
+    d.loc[0, "final"] += 100.0
+    d.to_csv(f, index=False)
+    stale = publish.stale_blocks(REPO, results)
+    assert any(s.endswith("control.table") for s in stale), stale
+
+
+def test_render_refuses_unknown_and_unclosed_blocks(tmp_path):
+    r = publish.Results(RESULTS)
+    with pytest.raises(publish.PublishError, match="unknown block 'nope'"):
+        publish.render("<!-- publish:nope -->\nx\n<!-- /publish -->\n", r, "doc.md")
+    with pytest.raises(publish.PublishError, match="not closed"):
+        publish.render("<!-- publish:control.table -->\nx\n", r, "doc.md")
+    with pytest.raises(publish.PublishError, match="is missing"):
+        publish.Results(tmp_path).csv("trading_2019/stats_5seeds.csv")
+
+
+def test_render_rewrites_only_the_block():
+    r = publish.Results(RESULTS)
+    text = "before\n<!-- publish:control.headline -->\nstale 0.99\n<!-- /publish -->\nafter\n"
+    out = publish.render(text, r)
+    assert out.startswith("before\n<!-- publish:control.headline -->\n| task")
+    assert out.endswith("<!-- /publish -->\nafter\n")
+    assert "stale" not in out
+    assert publish.render(out, r) == out
+
+
+def test_wording_comes_from_the_interval():
+    assert verdict(iv(-1.45, -4.35, 1.47)) == (
+        "no detectable difference (-1.45, interval [-4.35, +1.47])"
+    )
+    assert verdict(iv(0.84, 0.30, 1.43)) == "+0.84 [+0.30, +1.43], more than noise"
+    assert verdict(iv(-0.5, -0.9, -0.1)).endswith("more than noise")
+    assert verdict(iv(0.0, 0.0, 0.0)) == "identical on every day"
+
+
+def test_seed_spread_is_ddof_1_and_one_seed_says_so():
+    assert seeds_text([1.0, 2.0, 3.0]) == "+2.00 ± 1.00"  # ddof = 0 would give 0.82
+    assert seeds_text([4532.357], 1, sign=False) == "4532.4 (1 seed)"
+
+
+def test_paired_t_interval_by_hand():
+    # diffs 1, 2, 3: mean 2, sd 1, se 1/sqrt(3), t(0.975, 2) = 4.302653
+    out = paired_t_interval([1.0, 2.0, 3.0])
+    assert out.estimate == pytest.approx(2.0)
+    assert out.high - out.estimate == pytest.approx(4.302653 / 3**0.5, rel=1e-6)
+    assert out.excludes_zero
+
+
+def test_cli_check_exits_zero_when_up_to_date(capsys):
+    assert publish.main(["--check"]) == 0
+    assert "up to date" in capsys.readouterr().out
