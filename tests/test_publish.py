@@ -96,11 +96,12 @@ def test_seed_spread_is_ddof_1_and_one_seed_says_so():
 
 
 def test_paired_t_interval_by_hand():
-    # diffs 1, 2, 3: mean 2, sd 1, se 1/sqrt(3), t(0.975, 2) = 4.302653
+    # diffs 1, 2, 3: mean 2, sd 1, se 1/sqrt(3), t(0.975, 2) = 4.302653: half-width 2.48
     out = paired_t_interval([1.0, 2.0, 3.0])
     assert out.estimate == pytest.approx(2.0)
     assert out.high - out.estimate == pytest.approx(4.302653 / 3**0.5, rel=1e-6)
-    assert out.excludes_zero
+    assert not out.excludes_zero  # low = -0.48
+    assert paired_t_interval([2.0, 3.0, 4.0]).excludes_zero  # low = +0.52
 
 
 def test_cli_check_exits_zero_when_up_to_date(capsys):

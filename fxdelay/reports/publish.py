@@ -35,11 +35,13 @@ from fxdelay.common.errors import ConfigError
 from fxdelay.reports import blocks
 
 REPO = Path(__file__).resolve().parents[2]
+# A marker counts only alone at the start of a line, indented or not (one quoted inside a
+# sentence does not).
 BLOCK = re.compile(
-    r"(?P<open><!-- publish:(?P<name>[A-Za-z0-9_.-]+) -->\n)(?P<body>.*?)(?P<close><!-- /publish -->)",
-    re.S,
+    r"^(?P<open>[ \t]*<!-- publish:(?P<name>[A-Za-z0-9_.-]+) -->\n)(?P<body>.*?)^(?P<close>[ \t]*<!-- /publish -->)",
+    re.S | re.M,
 )
-OPEN = re.compile(r"<!-- publish:([^ ]*) -->")
+OPEN = re.compile(r"^[ \t]*<!-- publish:(\S*) -->", re.M)
 
 
 class PublishError(ConfigError):
