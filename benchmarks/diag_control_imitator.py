@@ -17,7 +17,7 @@ from pathlib import Path
 
 import torch
 
-from fxdelay.control.dida import DelayedPolicy
+from fxdelay.control.dida import DelayedPolicy, read_checkpoint
 from fxdelay.control.envs import make_delayed_env
 from fxdelay.control.experiments import load_trial
 
@@ -26,9 +26,8 @@ def main() -> None:
     torch.set_num_threads(1)
     folder = Path(sys.argv[1])
     spec = load_trial(folder).spec
-    state = torch.load(folder / "checkpoint.pt", weights_only=False)
-    x = torch.as_tensor(state["buffer"]["obs"])
-    y = torch.as_tensor(state["buffer"]["labels"])
+    tensors = read_checkpoint(folder / "checkpoint.pt")["tensors"]
+    x, y = tensors["buffer_obs"], tensors["buffer_labels"]
     gen = torch.Generator().manual_seed(0)
     perm = torch.randperm(len(x), generator=gen)
     n_val = len(x) // 10

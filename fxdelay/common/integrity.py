@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
@@ -43,10 +44,50 @@ class DamagedFileError(ModelError):
         self.path = Path(path)
         self.reason = reason
         self.hint = hint
-        super().__init__(f"{self.path} is damaged ({reason}){'; ' + hint if hint else ''}")
+        super().__init__(f"{self.summary}{'; ' + hint if hint else ''}")
+
+    @property
+    def summary(self) -> str:
+        """The file and what is wrong with it, in a few words (the start of the sentence)."""
+        return f"{self.path} is damaged ({self.reason})"
 
     def with_hint(self, hint: str) -> DamagedFileError:
-        return DamagedFileError(self.path, self.reason, hint)
+        return type(self)(self.path, self.reason, hint)
+
+
+class UnsafeFileError(DamagedFileError):
+    """A file that only pickle could read: an Extra Trees forest or a control DIDA
+    checkpoint written by an older fxdelay, or a file crafted to run code on load.
+
+    It is never unpickled. It is a :class:`DamagedFileError` so that every stage treats
+    it as one: a stage the command can build is rebuilt from its configuration (one
+    line naming the file), otherwise the CLI refuses in one sentence (exit 2).
+    See docs/security.md.
+    """
+
+    def __init__(self, path: Path, reason: str = "", hint: str = "") -> None:
+        super().__init__(
+            path,
+            reason or "it needs pickle to load, which could run code; fxdelay never unpickles",
+            hint,
+        )
+
+    @property
+    def summary(self) -> str:
+        return f"{self.path} is refused ({self.reason})"
+
+
+#: File endings of the pickle-based formats older fxdelay versions wrote into stage and
+#: checkpoint folders; a folder that lists one is refused (:class:`UnsafeFileError`).
+PICKLE_SUFFIXES = (".joblib", ".pkl", ".pickle")
+
+
+def refuse_pickled(folder: Path, names: Iterable[str]) -> None:
+    """Raise :class:`UnsafeFileError` for the first of ``names`` (files of ``folder``)
+    whose format needs pickle (:data:`PICKLE_SUFFIXES`)."""
+    for name in names:
+        if name.endswith(PICKLE_SUFFIXES):
+            raise UnsafeFileError(Path(folder) / name)
 
 
 def _sha256(path: Path, limit: int | None) -> str:
@@ -193,12 +234,15 @@ def check_listed(folder: Path, man: dict[str, Any], name: str) -> Path:
 
 __all__ = [
     "FULL_HASH_BYTES",
+    "PICKLE_SUFFIXES",
     "PREFIX_HASH_BYTES",
     "DamagedFileError",
+    "UnsafeFileError",
     "check_file",
     "check_listed",
     "file_record",
     "file_records",
     "read_manifest",
     "read_verified",
+    "refuse_pickled",
 ]

@@ -51,9 +51,7 @@ def load_or_build(
             except DamagedFileError as err:
                 if build is None:
                     raise err.with_hint(hint) from None
-                say(
-                    f"{err.path} is damaged ({err.reason}): rebuilding {what} from its configuration"
-                )
+                say(f"{err.summary}: rebuilding {what} from its configuration")
         elif build is None:
             if missing is None:
                 raise DamagedFileError(folder, "missing", hint)

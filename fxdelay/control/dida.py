@@ -9,7 +9,10 @@ minibatches drawn by index, and scores the new policy. Defaults are the paper's 
 
 from __future__ import annotations
 
+import glob
+import json
 import os
+import pickle
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -21,7 +24,9 @@ import torch
 from gymnasium import spaces
 from torch import nn
 
+from fxdelay.common.checkpoint import Checkpoint
 from fxdelay.common.errors import ConfigError, ModelError
+from fxdelay.common.integrity import DamagedFileError, UnsafeFileError
 from fxdelay.common.manifest import to_jsonable
 from fxdelay.control.envs import (
     TaskSpec,
@@ -298,7 +303,47 @@ class DIDAResult:
         return max(float(h.score) for h in self.tested)  # type: ignore[arg-type]
 
 
-CHECKPOINT_VERSION = 1
+CHECKPOINT_VERSION = 2
+
+
+def read_checkpoint(path: Path) -> dict[str, Any]:
+    """A control DIDA checkpoint (:meth:`DIDA.save_checkpoint`) as ``{"identity", "state",
+    "tensors"}``, the tensors file checked against the SHA-256 in the index first.
+
+    Nothing in it is unpickled: the index is JSON, the tensors load with
+    ``torch.load(weights_only=True)``. A pickled checkpoint of an older fxdelay, or a
+    crafted one, raises :class:`~fxdelay.common.integrity.UnsafeFileError` naming the
+    file; a damaged one :class:`~fxdelay.common.integrity.DamagedFileError`.
+    """
+    path = Path(path)
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(4)
+    except OSError as exc:
+        raise DamagedFileError(path, f"unreadable: {exc.strerror or exc}") from None
+    if head.startswith((b"PK\x03\x04", b"\x80")):  # a torch zip or a raw pickle
+        raise UnsafeFileError(
+            path,
+            "a pickled checkpoint, from an older fxdelay or crafted: never unpickled; "
+            "delete it to start this run over",
+        )
+    ckpt = Checkpoint(path.parent, {"identity": None}, index=path.name)
+    saved = ckpt.read_any()
+    name = saved.state.get("tensors") if saved is not None else None
+    if saved is None or not isinstance(name, str):
+        raise ModelError(f"{path} is not a DIDA checkpoint this fxdelay wrote; delete it")
+    tensors_path = ckpt.path(name)
+    if name not in ckpt.files:
+        raise DamagedFileError(tensors_path, "not listed in the checkpoint's index")
+    try:
+        tensors = torch.load(tensors_path, weights_only=True, map_location="cpu")
+    except pickle.UnpicklingError:
+        raise UnsafeFileError(
+            tensors_path, "it holds objects only pickle could rebuild: never unpickled"
+        ) from None
+    except Exception as exc:  # a truncated or foreign file
+        raise DamagedFileError(tensors_path, f"torch cannot read it ({exc})"[:200]) from None
+    return {"identity": saved.identity["identity"], "state": saved.state, "tensors": tensors}
 
 
 class DIDA:
@@ -524,27 +569,39 @@ class DIDA:
         return {"task": to_jsonable(self.task), "config": config, "seed": self.seed}
 
     def state_dict(self) -> dict[str, Any]:
-        """Everything the next iteration depends on, plus the curve so far."""
-        return {
+        """Everything the next iteration depends on, plus the curve so far, in two parts:
+        ``"tensors"`` (weights, optimiser, buffer rows, torch generator: a torch file that
+        loads with ``weights_only=True``) and ``"state"`` (plain JSON: the counters, the
+        numpy generator's state, the curve)."""
+        buf = self.buffer.state_dict()
+        tensors = {
+            "policy": self.policy.state_dict(),
+            "optimizer": self.optimizer.state_dict(),
+            "buffer_obs": torch.from_numpy(buf["obs"]),
+            "buffer_labels": torch.from_numpy(buf["labels"]),
+            "torch_gen": self.gen.get_state(),
+        }
+        state = {
             "version": CHECKPOINT_VERSION,
-            "identity": self._identity(),
             "iteration": self.iteration,
             "env_steps": self.env_steps,
             "normalised": self._normalised,
-            "policy": self.policy.state_dict(),
-            "optimizer": self.optimizer.state_dict(),
-            "buffer": self.buffer.state_dict(),
+            "buffer_pos": buf["pos"],
+            "buffer_size": buf["size"],
             "numpy_rng": self.rng.bit_generator.state,
-            "torch_gen": self.gen.get_state(),
             "history": [to_jsonable(h) for h in self.history],
         }
+        return {"identity": self._identity(), "state": state, "tensors": tensors}
 
-    def load_state_dict(self, state: dict[str, Any]) -> None:
+    def load_state_dict(self, saved: dict[str, Any]) -> None:
+        state, tensors = saved["state"], saved["tensors"]
         if state.get("version") != CHECKPOINT_VERSION:
             raise ModelError("checkpoint was written by another version of fxdelay; delete it")
-        saved = state["identity"]
-        saved["config"].pop("iterations", None)
-        if saved != self._identity():
+        identity = dict(saved["identity"])
+        identity["config"] = {k: v for k, v in identity["config"].items() if k != "iterations"}
+        if json.dumps(to_jsonable(identity), sort_keys=True) != json.dumps(
+            to_jsonable(self._identity()), sort_keys=True
+        ):
             raise ModelError(
                 "checkpoint belongs to a different task, config or seed; delete it or change "
                 "the output folder"
@@ -557,28 +614,55 @@ class DIDA:
         self.iteration = int(state["iteration"])
         self.env_steps = int(state["env_steps"])
         self._normalised = bool(state["normalised"])
-        self.policy.load_state_dict(state["policy"])
-        self.optimizer.load_state_dict(state["optimizer"])
-        self.buffer.load_state_dict(state["buffer"])
+        self.policy.load_state_dict(tensors["policy"])
+        self.optimizer.load_state_dict(tensors["optimizer"])
+        self.buffer.load_state_dict(
+            {
+                "obs": tensors["buffer_obs"].numpy(),
+                "labels": tensors["buffer_labels"].numpy(),
+                "pos": state["buffer_pos"],
+                "size": state["buffer_size"],
+            }
+        )
         self.rng.bit_generator.state = state["numpy_rng"]
-        self.gen.set_state(state["torch_gen"])
+        self.gen.set_state(tensors["torch_gen"])
         self.history = [
             IterationResult(**{**h, "scores": tuple(h["scores"])}) for h in state["history"]
         ]
 
     def save_checkpoint(self, path: Path) -> None:
-        """Write :meth:`state_dict` via a temporary file and a rename (never half a file)."""
+        """Save :meth:`state_dict` through :class:`fxdelay.common.checkpoint.Checkpoint`:
+        the tensors in ``<stem>.it<k><suffix>`` beside ``path``, then ``path`` itself, the
+        JSON index naming that file with its SHA-256 (written last, atomically), then the
+        previous iteration's tensors are deleted. A kill at any instant leaves a whole
+        checkpoint."""
+        path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f".{path.name}.tmp")
-        torch.save(self.state_dict(), tmp)
-        os.replace(tmp, path)
+        saved = self.state_dict()
+        ckpt = self._checkpoint(path)
+        suffix = path.suffix or ".pt"
+        name = f"{path.stem}.it{self.iteration:04d}{suffix}"
+        tmp = ckpt.path(f".{name}.tmp")
+        torch.save(saved["tensors"], tmp)
+        os.replace(tmp, ckpt.path(name))
+        old = [
+            p for p in path.parent.glob(f"{glob.escape(path.stem)}.it*{suffix}") if p.name != name
+        ]
+        ckpt.commit({**saved["state"], "tensors": name}, written=[name])
+        for p in old:  # only once the index names the new file
+            p.unlink(missing_ok=True)
 
     def load_checkpoint(self, path: Path) -> None:
+        """Resume from the checkpoint at ``path`` (:func:`read_checkpoint`: nothing in it
+        is unpickled)."""
+        saved = read_checkpoint(path)
         try:
-            state = torch.load(path, weights_only=False)
-        except Exception as exc:  # a truncated or foreign file
-            raise ModelError(f"cannot read DIDA checkpoint {path}: {exc}") from exc
-        self.load_state_dict(state)
+            self.load_state_dict(saved)
+        except (KeyError, TypeError, ValueError, AttributeError, RuntimeError) as exc:
+            raise DamagedFileError(path, f"its state is malformed ({exc})"[:200]) from None
+
+    def _checkpoint(self, path: Path) -> Checkpoint:
+        return Checkpoint(path.parent, {"identity": self._identity()}, index=path.name)
 
     def save(self, path: Path) -> None:
         path.parent.mkdir(parents=True, exist_ok=True)

@@ -20,13 +20,13 @@ from pathlib import Path
 import numpy as np
 
 from fxdelay.backtest.engine import run_backtest
+from fxdelay.common.checkpoint import Checkpoint
 from fxdelay.common.errors import ConfigError, ModelError
 from fxdelay.common.integrity import (
     DamagedFileError,
-    check_file,
     check_listed,
-    file_record,
     read_verified,
+    refuse_pickled,
 )
 from fxdelay.common.lock import resume_path
 from fxdelay.common.manifest import (
@@ -175,6 +175,7 @@ def read_dida_run(config: DIDARunConfig, folder: Path, manifest: dict | None = N
     man = manifest if manifest is not None else read_verified(folder, kind="dida")
     if json.dumps(man.get("key"), sort_keys=True) != json.dumps(config.key(), sort_keys=True):
         raise ModelError(f"the DIDA run in {folder} was trained with a different configuration")
+    refuse_pickled(folder, man.get("files", {}))  # an older fxdelay's joblib forest
     try:
         selected, years = int(man["selected_iteration"]), list(man["years"])
     except (KeyError, TypeError, ValueError):
@@ -226,51 +227,49 @@ def find_dida_runs(root: Path, config: DIDARunConfig) -> dict[str, DIDARun]:
     return {name: run for name, (_, run) in found.items()}
 
 
-_PROGRESS = "progress.json"
-
-
 @dataclass
 class _Resumed:
     state: DIDAState
     tables: dict[int | str, list[np.ndarray]]
     scores: list[dict]
     best: dict
-    files: dict[str, dict]
 
 
-def _read_checkpoint(ckpt: Path, config: DIDARunConfig, years: list, say) -> _Resumed | None:
+def _read_checkpoint(ckpt: Checkpoint, config: DIDARunConfig, years: list, say) -> _Resumed | None:
     """The finished iterations a killed run left in ``ckpt``: each iteration's tables,
     and the state after the last one, every file checked against its recorded hash."""
-    if not (ckpt / _PROGRESS).exists():
-        return None
     try:
-        prog = read_json(ckpt / _PROGRESS)
-        if prog.get("key") != json.loads(json.dumps(config.key())):
+        prog = ckpt.read()
+        if prog is None:
             return None
-        files = prog["files"]
-        for name, record in files.items():
-            check_file(ckpt / name, record)
+        refuse_pickled(ckpt.folder, ckpt.files)
         done = int(prog["iteration"])
         tables: dict[int | str, list[np.ndarray]] = {y: [] for y in ["train", *years]}
         for k in range(1, done + 1):
-            with np.load(ckpt / f"it{k:03d}.npz") as z:
+            with np.load(ckpt.path(f"it{k:03d}.npz")) as z:
                 for y in tables:
                     tables[y].append(z[f"t_{y}"])
-        with np.load(ckpt / f"state{done:03d}.npz") as z:
+        with np.load(ckpt.path(f"state{done:03d}.npz")) as z:
             weights, imitator = z["weights"], z["imitator"]
         d = config.dida
         n_pending = config.expert.market.with_delay(config.delay_s).n_pending
         model = None
         if prog.get("model_prefix"):
             model = load_imitator(
-                d.imitator, ckpt, d.params, config.seed, n_pending, done, prog["model_prefix"]
+                d.imitator,
+                ckpt.folder,
+                d.params,
+                config.seed,
+                n_pending,
+                done,
+                prog["model_prefix"],
             )
         best = dict(prog["best"])
         best["model"] = None
         if best.get("prefix"):
             best["model"] = load_imitator(
                 d.imitator,
-                ckpt,
+                ckpt.folder,
                 d.params,
                 config.seed,
                 n_pending,
@@ -278,16 +277,19 @@ def _read_checkpoint(ckpt: Path, config: DIDARunConfig, years: list, say) -> _Re
                 best["prefix"],
             )
     except DamagedFileError as err:
-        say(f"{err.path} is damaged ({err.reason}): not resuming from it, DIDA starts over")
+        say(f"{err.summary}: not resuming from it, DIDA starts over")
         return None
-    except Exception as exc:  # numpy/XGBoost/joblib raise many types on a bad file
-        say(f"the DIDA checkpoint in {ckpt} is unreadable ({type(exc).__name__}): DIDA starts over")
+    except Exception as exc:  # numpy/XGBoost/sklearn raise many types on a bad file
+        say(
+            f"the DIDA checkpoint in {ckpt.folder} is unreadable ({type(exc).__name__}): "
+            "DIDA starts over"
+        )
         return None
     state = DIDAState(done, weights, prog["rng_state"], imitator, model)
     say(
-        f"DIDA seed {config.seed} delay {config.delay_s:g}s: resuming after iteration {done} from {ckpt}"
+        f"DIDA seed {config.seed} delay {config.delay_s:g}s: resuming after iteration {done} from {ckpt.folder}"
     )
-    return _Resumed(state, tables, list(prog["scores"]), best, files)
+    return _Resumed(state, tables, list(prog["scores"]), best)
 
 
 def train_dida_run(
@@ -319,17 +321,17 @@ def train_dida_run(
     markets = {validation.years[0]: validation, **{m.years[0]: m for m in others}}
     feats = {y: m.agent_features() for y, m in markets.items()}
     final = config.folder(root)
-    ckpt = resume_path(final)
+    ckpt = Checkpoint(resume_path(final), {"key": config.key()})
     resumed = _read_checkpoint(ckpt, config, list(markets), say)
     if resumed is None:
-        shutil.rmtree(ckpt, ignore_errors=True)
-    ckpt.mkdir(parents=True, exist_ok=True)
+        shutil.rmtree(ckpt.folder, ignore_errors=True)
+        ckpt.files = {}
+    ckpt.folder.mkdir(parents=True, exist_ok=True)
     tables: dict[int | str, list[np.ndarray]] = (
         resumed.tables if resumed else {"train": [], **{y: [] for y in markets}}
     )
     train_tables = tables["train"]
     scores: list[dict] = resumed.scores if resumed else []
-    files: dict[str, dict] = resumed.files if resumed else {}
     best = resumed.best if resumed else {"score": -np.inf, "iteration": 0, "model": None}
     last: dict = {"model": None}
     if resumed and resumed.state.model is not None:
@@ -372,39 +374,34 @@ def train_dida_run(
             )
             if keep_model and not cls.saves_all_iterations:
                 best["prefix"] = f"best{it.iteration:03d}_"
-                best["names"] = it.model.save(ckpt, best["prefix"])
+                best["names"] = it.model.save(ckpt.folder, best["prefix"])
 
     def on_state(state: DIDAState) -> None:
         i = state.iteration
         new = [f"it{i:03d}.npz", f"state{i:03d}.npz"]
-        np.savez_compressed(ckpt / new[0], **{f"t_{y}": tables[y][-1] for y in ["train", *markets]})
-        np.savez_compressed(ckpt / new[1], weights=state.weights, imitator=state.imitator)
+        np.savez_compressed(
+            ckpt.path(new[0]), **{f"t_{y}": tables[y][-1] for y in ["train", *markets]}
+        )
+        np.savez_compressed(ckpt.path(new[1]), weights=state.weights, imitator=state.imitator)
         prefix = None
         if state.model is not None:
             prefix = f"model{i:03d}_"
-            new += state.model.save(ckpt, prefix)
+            new += state.model.save(ckpt.folder, prefix)
         if best.get("prefix") == f"best{i:03d}_":
             new += best["names"]
-        stale = [n for n in files if n.startswith(("state", "model", "best")) and n not in new]
-        stale = [n for n in stale if n not in best.get("names", [])]
-        for name in new:
-            files[name] = file_record(ckpt / name)
-        for name in stale:
-            files.pop(name)
-        write_json_atomic(
-            ckpt / _PROGRESS,
+        stale = [n for n in ckpt.files if n.startswith(("state", "model", "best"))]
+        stale = [n for n in stale if n not in new and n not in best.get("names", [])]
+        ckpt.commit(
             {
-                "key": config.key(),
                 "iteration": i,
                 "rng_state": state.rng_state,
                 "model_prefix": prefix,
                 "scores": scores,
                 "best": {k: v for k, v in best.items() if k != "model"},
-                "files": files,
             },
+            written=new,
+            drop=stale,
         )
-        for name in stale:  # only once the progress file no longer names them
-            (ckpt / name).unlink(missing_ok=True)
         row = scores[-1]
         say(
             f"DIDA seed {config.seed} delay {delay:g}s: iteration {i}/{config.dida.iterations}: "
@@ -446,5 +443,5 @@ def train_dida_run(
             expert_iteration=expert.iteration,
             train_seconds=scores[-1]["elapsed_s"] if scores else 0.0,
         )
-    shutil.rmtree(ckpt, ignore_errors=True)
+    shutil.rmtree(ckpt.folder, ignore_errors=True)
     return read_dida_run(config, final)

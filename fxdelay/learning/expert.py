@@ -20,14 +20,9 @@ import numpy as np
 import xgboost as xgb
 
 from fxdelay.backtest.engine import run_backtest
+from fxdelay.common.checkpoint import Checkpoint
 from fxdelay.common.errors import ModelError
-from fxdelay.common.integrity import (
-    DamagedFileError,
-    check_file,
-    check_listed,
-    file_record,
-    read_verified,
-)
+from fxdelay.common.integrity import DamagedFileError, check_listed, read_verified
 from fxdelay.common.lock import resume_path
 from fxdelay.common.manifest import (
     config_hash,
@@ -126,40 +121,38 @@ def expert_dir(root: Path, config: ExpertConfig, seed: int) -> Path:
     return root / "models" / config.folder_name() / f"seed{seed}"
 
 
-_PROGRESS = "progress.json"
+def _checkpoint(final: Path, config: ExpertConfig, seed: int) -> Checkpoint:
+    return Checkpoint(resume_path(final), {"key": config.key(), "seed": seed})
 
 
 def _load_checkpoint(
-    ckpt: Path, config: ExpertConfig, seed: int, say: Progress
+    ckpt: Checkpoint, config: ExpertConfig, seed: int, say: Progress
 ) -> tuple[FQIResult | None, list[dict]]:
     """The finished FQI iterations a killed run left in ``ckpt`` (each iteration's three
     boosters, checked against the sizes and hashes recorded when it finished)."""
-    if not (ckpt / _PROGRESS).exists():
-        return None, []
     try:
-        prog = read_json(ckpt / _PROGRESS)
-        if prog.get("key") != json.loads(json.dumps(config.key())) or prog.get("seed") != seed:
+        state = ckpt.read()
+        if state is None:
             return None, []
-        history: list[dict] = prog["history"]
+        history: list[dict] = state["history"]
         models: list[QModel] = []
         for row in history:
             k = int(row["iteration"])
-            boosters = []
-            for ai in range(3):
-                path = ckpt / _booster_name(k, ai)
-                check_file(path, prog["files"][path.name])
-                boosters.append(_load_booster(path, config.fqi.xgb.nthread))
+            boosters = [
+                _load_booster(ckpt.path(_booster_name(k, ai)), config.fqi.xgb.nthread)
+                for ai in range(3)
+            ]
             models.append(QModel(boosters, config.fqi.reward_scale))
     except DamagedFileError as err:
-        say(f"{err.path} is damaged ({err.reason}): not resuming from it, FQI starts over")
+        say(f"{err.summary}: not resuming from it, FQI starts over")
         return None, []
     except (KeyError, TypeError, ValueError):
-        say(f"{ckpt / _PROGRESS} is malformed: not resuming from it, FQI starts over")
+        say(f"{ckpt.index} is malformed: not resuming from it, FQI starts over")
         return None, []
     if not models:
         return None, []
     scores = [float(r["validation_return_pct"]) for r in history]
-    say(f"expert seed {seed}: resuming FQI after iteration {len(models)} from {ckpt}")
+    say(f"expert seed {seed}: resuming FQI after iteration {len(models)} from {ckpt.folder}")
     return FQIResult(models, scores), history
 
 
@@ -181,14 +174,12 @@ def train_expert(
     """
     say = progress or (lambda _msg: None)
     final = expert_dir(root, config, seed)
-    ckpt = resume_path(final)
+    ckpt = _checkpoint(final, config, seed)
     start, history = _load_checkpoint(ckpt, config, seed, say)
     if start is None:
-        shutil.rmtree(ckpt, ignore_errors=True)
-    ckpt.mkdir(parents=True, exist_ok=True)
-    files: dict[str, dict] = {}
-    if start is not None:
-        files = read_json(ckpt / _PROGRESS)["files"]
+        shutil.rmtree(ckpt.folder, ignore_errors=True)
+        ckpt.files = {}
+    ckpt.folder.mkdir(parents=True, exist_ok=True)
     ret, cost = train.returns_and_costs(0.0)
     _, vcost = validation.returns_and_costs(0.0)
     vfeat = validation.agent_features()
@@ -206,15 +197,9 @@ def train_expert(
             "elapsed_s": round(offset + time.perf_counter() - started, 2),
         }
         history.append(row)
-        # checkpoint: the boosters first, then the progress file that vouches for them
-        _save_boosters(ckpt, [model], first=k)
-        for ai in range(3):
-            name = _booster_name(k, ai)
-            files[name] = file_record(ckpt / name)
-        write_json_atomic(
-            ckpt / _PROGRESS,
-            {"key": config.key(), "seed": seed, "history": history, "files": files},
-        )
+        # checkpoint: the boosters first, then the index that vouches for them
+        _save_boosters(ckpt.folder, [model], first=k)
+        ckpt.commit({"history": history}, written=[_booster_name(k, ai) for ai in range(3)])
         say(
             f"expert seed {seed}: FQI iteration {k}/{config.fqi.iterations}: validation "
             f"{row['validation_return_pct']:+.2f} %, {row['validation_trades_per_day']:.1f} trades/day "
@@ -240,7 +225,7 @@ def train_expert(
             key=config.key(),
             train_seconds=history[-1]["elapsed_s"] if history else 0.0,
         )
-    shutil.rmtree(ckpt, ignore_errors=True)
+    shutil.rmtree(ckpt.folder, ignore_errors=True)
     return Expert(result.models[best - 1], config, seed, best, history)
 
 

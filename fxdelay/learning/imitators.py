@@ -29,14 +29,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import ClassVar, Protocol, runtime_checkable
 
-import joblib
 import numpy as np
 import xgboost as xgb
 from sklearn.ensemble import ExtraTreesClassifier
 
 from fxdelay.backtest.engine import n_histories
 from fxdelay.common.errors import ConfigError, ModelError
-from fxdelay.common.integrity import DamagedFileError
+from fxdelay.common.integrity import DamagedFileError, UnsafeFileError
+from fxdelay.learning.forest_store import forest_description, load_forests, save_forests
 from fxdelay.learning.fqi import hist_tree_params
 
 
@@ -399,13 +399,14 @@ class ExtraTreesImitator:
 
     @staticmethod
     def files(prefix: str = "") -> list[str]:
-        return [f"{prefix}forest.json", f"{prefix}forest.joblib"]
+        return [f"{prefix}forest.json", f"{prefix}forest.npz"]
 
     def save(self, folder: Path, prefix: str = "") -> list[str]:
+        """The forests as plain arrays (:mod:`fxdelay.learning.forest_store`: no pickle)."""
         folder = Path(folder)
         meta, forest = self.files(prefix)
-        joblib.dump(self.forests, folder / forest, compress=3)
-        (folder / meta).write_text(json.dumps({"iteration": self.iteration}))
+        description = save_forests(folder / forest, self.forests)
+        (folder / meta).write_text(json.dumps({"iteration": self.iteration, **description}))
         return [meta, forest]
 
     @classmethod
@@ -414,22 +415,18 @@ class ExtraTreesImitator:
     ) -> ExtraTreesImitator:
         folder = Path(folder)
         meta, forest = (folder / n for n in cls.files(prefix))
-        try:
-            kept = json.loads(meta.read_text())["iteration"] if meta.exists() else None
-        except (ValueError, KeyError, TypeError):
-            raise DamagedFileError(meta, "it is not the JSON fxdelay wrote") from None
+        old = folder / f"{prefix}forest.joblib"
+        if not forest.exists() and old.exists():
+            raise UnsafeFileError(old)  # an older fxdelay's pickle: never unpickled
+        description = forest_description(meta) if meta.exists() else {}
+        kept = description.get("iteration")
         if kept != iteration:
             raise ModelError(
                 f"DIDA run {folder} kept the forest of iteration {kept}, not {iteration} "
                 "(Extra Trees keep only the selected iteration's forest; its tables hold the rest)"
             )
         out = cls(params, seed, n_pending)
-        try:
-            out.forests = joblib.load(forest)
-        except Exception as exc:  # joblib/pickle raise many types on a damaged file
-            raise DamagedFileError(forest, f"joblib cannot read it: {type(exc).__name__}") from None
-        for f in out.forests.values():
-            f.set_params(n_jobs=params.threads)
+        out.forests = load_forests(forest, description, params.threads)
         out.iteration = iteration
         return out
 
