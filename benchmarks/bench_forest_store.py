@@ -27,7 +27,7 @@ import joblib
 from timing import timed_cpu
 
 from fxdelay.common.manifest import library_versions, to_jsonable, write_json_atomic
-from fxdelay.learning.dida import DIDAConfig, expand_to_histories, run_dida
+from fxdelay.learning.dida import DIDA, DIDAConfig, expand_to_histories
 from fxdelay.learning.expert import load_expert
 from fxdelay.learning.forest_store import load_forests, save_forests
 from fxdelay.learning.imitators import ExtraTreesParams, FeatureBlock
@@ -55,17 +55,16 @@ def main() -> None:
     params = ExtraTreesParams.paper() if a.paper else ExtraTreesParams()
     params = dataclasses.replace(params, threads=1)
     labels = expand_to_histories(expert.label_table(train, a.delay_s), n_pending)
-    kept = []
     t0 = time.perf_counter()
-    run_dida(
+    dida = DIDA(
         train.agent_features(),
         labels,
         DIDAConfig(iterations=1, imitator="extra-trees", params=params),
         n_pending,
-        on_iteration=lambda it, _t: kept.append((it.model, it.rows)),
     )
+    first = dida.step()
     fit_s = time.perf_counter() - t0
-    model, rows = kept[0]
+    model, rows = first.model, first.rows
     forests = model.forests
     trees = sum(len(f.estimators_) for f in forests.values())
     nodes = sum(e.tree_.node_count for f in forests.values() for e in f.estimators_)
@@ -92,6 +91,7 @@ def main() -> None:
         + (" --paper" if a.paper else ""),
         "commit": _commit(),
         "expert": str(a.expert),
+        "expert_stage": ecfg.folder_name(),
         "train_years": list(ecfg.train_years),
         "validation_year": ecfg.validation_year,
         "delay_s": a.delay_s,

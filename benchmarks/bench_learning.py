@@ -76,7 +76,7 @@ def case_fqi_nine_pairs() -> dict:
 def case_dida(which: str, iterations: int) -> dict:
     import dataclasses
 
-    from fxdelay.learning.dida import DIDAConfig, imitation_agreement, run_dida
+    from fxdelay.learning.dida import DIDA, DIDAConfig, imitation_agreement
     from fxdelay.pipeline import Pipeline, RunConfig
 
     cfg = {
@@ -95,7 +95,8 @@ def case_dida(which: str, iterations: int) -> dict:
     size = {}
     clock = [time.process_time()]
 
-    def cb(it, tables):
+    def record(it):
+        tables = it.tables
         cpu = time.process_time() - clock[0]
         with tempfile.TemporaryDirectory() as d:
             it.model.save(Path(d))
@@ -114,14 +115,9 @@ def case_dida(which: str, iterations: int) -> dict:
         )
         clock[0] = time.process_time()
 
-    run_dida(
-        train.agent_features(),
-        labels,
-        cfg.dida,
-        1,
-        on_iteration=cb,
-        extra={"val": val.agent_features(), "test": test.agent_features()},
-    )
+    extra = {"val": val.agent_features(), "test": test.agent_features()}
+    for it in DIDA(train.agent_features(), labels, cfg.dida, 1, extra=extra):
+        record(it)
     return {"config": cfg.dida.describe(), "state": cfg.market.state, "iterations": rows, **size}
 
 

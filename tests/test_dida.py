@@ -11,6 +11,7 @@ from scipy.stats import norm
 from fxdelay.backtest import rollout
 from fxdelay.common.errors import ConfigError, ModelError
 from fxdelay.learning.dida import (
+    DIDA,
     BoostedParams,
     DIDAConfig,
     ExtraTreesParams,
@@ -81,16 +82,7 @@ def test_dida_learns_the_bayes_optimal_delayed_policy(imitator):
     feats, labels, _ = synthetic(200, 100, seed=0)
     cfg = IMITATORS[imitator]
     tf, tl, tx = synthetic(100, 100, seed=1)
-    seen = []
-    run_dida(
-        feats,
-        labels,
-        cfg,
-        n_pending=1,
-        seed=0,
-        extra={"test": tf},
-        on_iteration=lambda it, t: seen.append(t),
-    )
+    seen = [r.tables for r in run_dida(feats, labels, cfg, n_pending=1, seed=0, extra={"test": tf})]
     table = seen[-1]["test"]
     bayes = np.stack([bayes_action(tx, p) for p in (-1, 0, 1)], axis=-1)
     agree = (table == bayes).mean()
@@ -119,17 +111,9 @@ def plain_path(table: np.ndarray) -> list[tuple[int, int, int]]:
 def test_buffer_keeps_each_minute_and_history_once_with_visit_counts():
     feats, labels, _ = synthetic(20, 50, seed=2)
     cfg = DIDAConfig(iterations=4, imitator="extra-trees", params=SMALL_TREES)
-    kept: list[np.ndarray] = []
-    states: list[np.ndarray] = []
-    its = run_dida(
-        feats,
-        labels,
-        cfg,
-        n_pending=1,
-        seed=0,
-        keep_tables=kept,
-        on_state=lambda s: states.append(s.weights.copy()),
-    )
+    its = run_dida(feats, labels, cfg, n_pending=1, seed=0)
+    kept = [it.table for it in its]
+    states = [it.state.weights for it in its]
     assert [it.weight for it in its] == [1000, 2000, 3000, 4000]
     assert [it.beta for it in its] == [1.0, 0.0, 0.0, 0.0]
     # the oracle: iteration 1 visits the expert's path, iteration i > 1 the path of
@@ -168,9 +152,9 @@ def test_first_iteration_follows_the_expert():
         labels,
         DIDAConfig(iterations=1, imitator="extra-trees", params=exact),
         1,
-        keep_tables=kept,
-        on_state=lambda s: states.append(s.weights.copy()),
     )
+    kept = [it.table for it in its]
+    states = [it.state.weights for it in its]
     path = plain_path(labels)
     want = np.zeros(labels.shape, dtype=np.int64)
     for cell in path:
@@ -372,10 +356,7 @@ def test_saved_imitators_reload_to_identical_tables(tmp_path):
         ("xgboost", IMITATORS["xgboost"]),
         ("extra-trees", IMITATORS["extra-trees (default)"]),
     ):
-        kept = []
-        run_dida(
-            feats, labels, cfg, 1, on_iteration=lambda it, _t, kept=kept: kept.append(it.model)
-        )
+        kept = [it.model for it in DIDA(feats, labels, cfg, 1)]
         folder = tmp_path / name
         folder.mkdir()
         kept[1].save(folder)
@@ -402,12 +383,10 @@ def test_incremental_margins_equal_a_full_prediction():
     feats, labels, _ = synthetic(30, 40, seed=4)
     cfg = DIDAConfig(iterations=3, params=BoostedParams(rounds=5, threads=1))
     got, models = [], []
-
-    def keep(it, tables):
-        got.append(tables["same"])
+    for it in DIDA(feats, labels, cfg, 1, extra={"same": feats}):
+        got.append(it.tables["same"])
         models.append(it.model)
-
-    its = run_dida(feats, labels, cfg, 1, extra={"same": feats}, on_iteration=keep)
+    its = run_dida(feats, labels, cfg, 1, extra={"same": feats})
     assert [m.rounds for m in models] == [5, 10, 15] and len(its) == 3
     assert its[-1].model is None  # dropped after the callback
     final = models[-1]
@@ -527,8 +506,8 @@ def test_dida_mixture_iteration_is_seeded_and_a_resumed_run_continues_it(monkeyp
     cfg = DIDAConfig(
         iterations=3, beta="linear", imitator="scripted", params=ScriptedParams(tables)
     )
-    states: list = []
-    its = run_dida(feats, labels, cfg, 1, seed=5, on_state=lambda s: states.append(_copy_state(s)))
+    its = run_dida(feats, labels, cfg, 1, seed=5)
+    states = [_copy_state(it.state) for it in its]
     use = np.random.default_rng(5).random((d, n)) < 0.5
     paths = [
         plain_mixture_path(labels, labels, np.ones((d, n), bool), 1),
@@ -545,10 +524,8 @@ def test_dida_mixture_iteration_is_seeded_and_a_resumed_run_continues_it(monkeyp
         assert states[i].iteration == i + 1
     full_fits = [(f[0], f[2].tolist(), f[4].tolist()) for f in ScriptedImitator.fits]
     ScriptedImitator.fits.clear()
-    again: list = []
-    resumed = run_dida(
-        feats, labels, cfg, 1, seed=5, resume=states[0], on_state=lambda s: again.append(s)
-    )
+    resumed = run_dida(feats, labels, cfg, 1, seed=5, resume=states[0])
+    again = [it.state for it in resumed]
     assert [(it.iteration, it.rows, it.weight) for it in resumed] == [
         (it.iteration, it.rows, it.weight) for it in its[1:]
     ]
@@ -567,14 +544,11 @@ def test_boosted_dida_resumes_from_its_model_to_identical_tables():
         iterations=3,
         params=BoostedParams(rounds=3, max_depth=3, min_child_weight=5, threads=1),
     )
-    kept: list[np.ndarray] = []
-    states: list = []
-    run_dida(
-        feats, labels, cfg, 1, keep_tables=kept, on_state=lambda s: states.append(_copy_state(s))
-    )
+    its = run_dida(feats, labels, cfg, 1)
+    kept = [it.table for it in its]
+    states = [_copy_state(it.state) for it in its]
     assert [s.model.rounds for s in states] == [3, 6, 9]  # the booster to continue from
-    again: list[np.ndarray] = []
-    run_dida(feats, labels, cfg, 1, keep_tables=again, resume=states[0])
+    again = [it.table for it in run_dida(feats, labels, cfg, 1, resume=states[0])]
     assert len(again) == 2
     for a, b in zip(kept[1:], again, strict=True):
         assert np.array_equal(a, b)

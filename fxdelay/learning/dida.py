@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from collections.abc import Callable
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -134,23 +134,13 @@ def sample_rollout(
     return rollout(mixed, n_pending)
 
 
-@dataclass
-class DIDAIteration:
-    iteration: int
-    beta: float
-    rows: int  # distinct (minute, history) rows in the buffer
-    weight: int  # visits in the buffer
-    fit_s: float
-    predict_s: float
-    model: Imitator  # this iteration's imitator (a snapshot, unchanged by later fits)
-
-
-@dataclass
+@dataclass(frozen=True)
 class DIDAState:
     """Everything iteration ``iteration + 1`` depends on, so a run can stop after any
     iteration and continue with identical results: the buffer's visit counts, the
     random generator's state, the last imitator's table on the training minutes, and
-    the imitator to continue from (None for one refitted from scratch, Extra Trees)."""
+    the imitator to continue from (None for one refitted from scratch, Extra Trees).
+    A snapshot: later iterations do not change it."""
 
     iteration: int
     weights: np.ndarray
@@ -159,94 +149,150 @@ class DIDAState:
     model: Imitator | None = None
 
 
+@dataclass(frozen=True)
+class DIDARecord:
+    """One finished DIDA iteration: the one thing :class:`DIDA` reports (its ``step``).
+
+    ``table`` is the new imitator's action table on the training minutes, ``tables`` its
+    tables on each extra feature block (validation, test years), ``model`` the imitator
+    itself (a snapshot, unchanged by later fits; None in :func:`run_dida`'s list),
+    ``state`` what a checkpoint must hold to continue after this iteration.
+    """
+
+    iteration: int
+    beta: float
+    rows: int  # distinct (minute, history) rows in the buffer
+    weight: int  # visits in the buffer
+    fit_s: float
+    predict_s: float
+    model: Imitator | None
+    table: np.ndarray
+    tables: Mapping[str, np.ndarray]
+    state: DIDAState
+
+
+class DIDA:
+    """DIDA on the training arrays, one iteration per :meth:`step` (iterating the object
+    runs the remaining ones), as the control side's ``fxdelay.control.dida.DIDA``:
+    a config, ``step()`` returning one typed record, a state to checkpoint and resume.
+
+    ``features`` ``(D, N, F)``: the delayed agent's market features at the bar closes;
+    ``labels`` ``(D, N, 3**n)``: the expert's action on the labelled state (the
+    undelayed state at each fill instant), for every history of previous actions.
+    ``extra`` names other feature tables (validation, test years) each record carries
+    the imitator's table on. ``resume`` continues after a :class:`DIDAState`; a resumed
+    boosted run replays the margins of the finished iterations round range by round
+    range, exactly as they were summed the first time, so its tables are bit-identical.
+    """
+
+    def __init__(
+        self,
+        features: np.ndarray,
+        labels: np.ndarray,
+        config: DIDAConfig,
+        n_pending: int,
+        *,
+        seed: int = 0,
+        extra: Mapping[str, np.ndarray] | None = None,
+        resume: DIDAState | None = None,
+    ) -> None:
+        d, n, f = features.shape
+        if labels.shape != (d, n, n_histories(n_pending)):
+            raise ConfigError(
+                f"labels must be (days, steps, {n_histories(n_pending)}), got {labels.shape}"
+            )
+        self.config = config
+        self.n_pending = n_pending
+        self.labels = labels
+        self.rng = np.random.default_rng(seed)
+        self.weights = np.zeros(labels.shape, dtype=np.int32)
+        self.flat_features = features.reshape(-1, f)
+        self.imitator: np.ndarray | None = None  # the last imitator's training table
+        self.learner: Imitator = make_imitator(config.imitator, config.params, seed, n_pending)
+        self.train_block = FeatureBlock(features, n_pending)
+        self.blocks = {k: FeatureBlock(v, n_pending) for k, v in (extra or {}).items()}
+        self.betas = config.betas()
+        self.iteration = 0  # iterations completed
+        if resume is not None:
+            if resume.weights.shape != labels.shape:
+                raise ConfigError("the DIDA state to resume from describes other minutes")
+            self.iteration = resume.iteration
+            self.weights = resume.weights.astype(np.int32, copy=True)
+            self.rng.bit_generator.state = resume.rng_state
+            self.imitator = resume.imitator
+            if resume.model is not None:
+                self.learner = resume.model
+                self.learner.replay(self.iteration, [self.train_block, *self.blocks.values()])
+
+    @property
+    def done(self) -> bool:
+        return self.iteration >= self.config.iterations
+
+    def __iter__(self) -> Iterator[DIDARecord]:
+        while not self.done:
+            yield self.step()
+
+    def step(self) -> DIDARecord:
+        """One iteration: roll out the beta-mixture, add its visits to the buffer, fit the
+        imitator on the whole buffer, tabulate it on every block."""
+        if self.done:
+            raise ConfigError(f"DIDA has run all its {self.config.iterations} iterations")
+        i = self.iteration + 1
+        beta = float(self.betas[i - 1])
+        labels, weights = self.labels, self.weights
+        d, n, _ = labels.shape
+        _, visited = sample_rollout(labels, self.imitator, beta, self.n_pending, self.rng)
+        dd, jj = np.indices((d, n))
+        np.add.at(weights, (dd.ravel(), jj.ravel(), visited.ravel().astype(np.int64)), 1)
+        idx = np.flatnonzero(weights.reshape(-1))
+        minute, h = np.divmod(idx, labels.shape[2])
+        x = np.ascontiguousarray(self.flat_features[minute], dtype=np.float32)
+        y = labels.reshape(-1)[idx]
+        w = weights.reshape(-1)[idx].astype(np.float64)
+        t0 = time.perf_counter()
+        self.learner.fit(i, x, h, y, w)
+        fit_s = time.perf_counter() - t0
+        del x
+        t0 = time.perf_counter()
+        self.imitator = self.learner.table(self.train_block)
+        tables = {k: self.learner.table(b) for k, b in self.blocks.items()}
+        predict_s = time.perf_counter() - t0
+        self.iteration = i
+        snap = self.learner.snapshot()
+        state = DIDAState(
+            i,
+            weights.copy(),
+            self.rng.bit_generator.state,
+            self.imitator,
+            snap if self.learner.continues else None,
+        )
+        return DIDARecord(
+            i, beta, len(idx), int(w.sum()), fit_s, predict_s, snap, self.imitator, tables, state
+        )
+
+
 def run_dida(
     features: np.ndarray,
     labels: np.ndarray,
     config: DIDAConfig,
     n_pending: int,
     seed: int = 0,
-    on_iteration: Callable[[DIDAIteration, dict[str, np.ndarray]], None] | None = None,
-    keep_tables: list[np.ndarray] | None = None,
-    extra: dict[str, np.ndarray] | None = None,
+    extra: Mapping[str, np.ndarray] | None = None,
     resume: DIDAState | None = None,
-    on_state: Callable[[DIDAState], None] | None = None,
-) -> list[DIDAIteration]:
-    """Run DIDA on the training arrays.
-
-    ``features`` ``(D, N, F)``: the delayed agent's market features at the bar closes;
-    ``labels`` ``(D, N, 3**n)``: the expert's action on the undelayed state at each
-    fill instant, for every history of previous actions. ``extra`` names other
-    feature tables (validation, test years); ``on_iteration(it, tables)`` gets each
-    iteration and its imitator's table on each of them. The model is dropped
-    afterwards unless the callback keeps it. ``keep_tables`` collects each imitator's
-    table on the training minutes.
-
-    ``on_state(state)`` is called after ``on_iteration`` with what the next iteration
-    needs (a checkpoint); ``resume`` continues after such a state. A resumed boosted
-    run replays the margins of the finished iterations round range by round range,
-    exactly as they were summed the first time, so its tables are bit-identical.
-    """
-    d, n, f = features.shape
-    if labels.shape != (d, n, n_histories(n_pending)):
-        raise ConfigError(
-            f"labels must be (days, steps, {n_histories(n_pending)}), got {labels.shape}"
-        )
-    rng = np.random.default_rng(seed)
-    weights = np.zeros(labels.shape, dtype=np.int32)
-    flat_feat = features.reshape(-1, f)
-    imitator: np.ndarray | None = None
-    learner = make_imitator(config.imitator, config.params, seed, n_pending)
-    train_block = FeatureBlock(features, n_pending)
-    blocks = {k: FeatureBlock(v, n_pending) for k, v in (extra or {}).items()}
-    out: list[DIDAIteration] = []
-    done = 0
-    if resume is not None:
-        if resume.weights.shape != labels.shape:
-            raise ConfigError("the DIDA state to resume from describes other minutes")
-        done = resume.iteration
-        weights = resume.weights.astype(np.int32, copy=True)
-        rng.bit_generator.state = resume.rng_state
-        imitator = resume.imitator
-        if resume.model is not None:
-            learner = resume.model
-            learner.replay(done, [train_block, *blocks.values()])
-    for i, beta in enumerate(config.betas(), start=1):
-        if i <= done:
-            continue
-        _, visited = sample_rollout(labels, imitator, float(beta), n_pending, rng)
-        dd, jj = np.indices((d, n))
-        np.add.at(weights, (dd.ravel(), jj.ravel(), visited.ravel().astype(np.int64)), 1)
-        idx = np.flatnonzero(weights.reshape(-1))
-        minute, h = np.divmod(idx, labels.shape[2])
-        x = np.ascontiguousarray(flat_feat[minute], dtype=np.float32)
-        y = labels.reshape(-1)[idx]
-        w = weights.reshape(-1)[idx].astype(np.float64)
-        t0 = time.perf_counter()
-        learner.fit(i, x, h, y, w)
-        fit_s = time.perf_counter() - t0
-        del x
-        t0 = time.perf_counter()
-        imitator = learner.table(train_block)
-        tables = {k: learner.table(b) for k, b in blocks.items()}
-        pred_s = time.perf_counter() - t0
-        if keep_tables is not None:
-            keep_tables.append(imitator)
-        snap = learner.snapshot()
-        it = DIDAIteration(i, float(beta), len(idx), int(w.sum()), fit_s, pred_s, snap)
-        if on_iteration is not None:
-            on_iteration(it, tables)
-        if on_state is not None:
-            model = snap if learner.continues else None
-            on_state(DIDAState(i, weights, rng.bit_generator.state, imitator, model))
-        it.model = None  # type: ignore[assignment]  # the caller keeps what it needs
-        out.append(it)
-    return out
+) -> list[DIDARecord]:
+    """Every remaining iteration of :class:`DIDA`, as a list of records with their tables
+    and states but not their models (thirty forests would hold gigabytes): for tests and
+    short runs. Iterate :class:`DIDA` itself to keep a model, as
+    :func:`fxdelay.learning.dida_run.train_dida_run` does."""
+    dida = DIDA(features, labels, config, n_pending, seed=seed, extra=extra, resume=resume)
+    return [dataclasses.replace(r, model=None) for r in dida]
 
 
 __all__ = [
     "BoostedParams",
+    "DIDA",
     "DIDAConfig",
-    "DIDAIteration",
+    "DIDARecord",
     "DIDAState",
     "ExtraTreesParams",
     "expand_to_histories",

@@ -38,16 +38,24 @@ from fxdelay.common.manifest import (
     write_manifest,
 )
 from fxdelay.learning.dida import (
+    DIDA,
     DIDAConfig,
+    DIDARecord,
     DIDAState,
     expand_to_histories,
     imitation_agreement,
     predict_table,
-    run_dida,
 )
 from fxdelay.learning.expert import Expert, ExpertConfig
-from fxdelay.learning.imitators import imitator_class, load_imitator, params_from_json
+from fxdelay.learning.imitators import (
+    Imitator,
+    imitator_class,
+    load_imitator,
+    params_from_json,
+)
 from fxdelay.market.market import Market
+
+Progress = Callable[[str], None]
 
 
 @dataclass(frozen=True)
@@ -56,6 +64,11 @@ class DIDARunConfig:
     dida: DIDAConfig
     delay_s: float
     seed: int
+
+    @property
+    def n_pending(self) -> int:
+        """Actions pending under the delay: the imitator's history length."""
+        return self.expert.market.with_delay(self.delay_s).n_pending
 
     def key(self) -> dict:
         d = {
@@ -143,12 +156,7 @@ class DIDARun:
             return self.tables(year)[k - 1]
         if market is None:
             raise ModelError(f"DIDA run {self.folder} has no action tables for {year}")
-        m = market()
-        n_pending = m.config.with_delay(self.config.delay_s).n_pending
-        return predict_table(self.model(k), m.agent_features(), n_pending)
-
-    def table(self, year: int | str, iteration: int | None = None) -> np.ndarray:
-        return self.action_table(year, iteration)
+        return predict_table(self.model(k), market().agent_features(), self.config.n_pending)
 
     def model(self, iteration: int | None = None):
         """The imitator of an iteration (default: the selected one), loaded from disk
@@ -160,8 +168,8 @@ class DIDARun:
             raise ModelError(f"DIDA run {self.folder} kept no model for iteration {k}")
         for n in cls.files():
             self._file(n)
-        n_pending = self.config.expert.market.with_delay(self.config.delay_s).n_pending
-        return load_imitator(d.imitator, self.folder, d.params, self.config.seed, n_pending, k)
+        c = self.config
+        return load_imitator(d.imitator, self.folder, d.params, c.seed, c.n_pending, k)
 
     def disk_bytes(self) -> int:
         return sum(p.stat().st_size for p in self.folder.rglob("*") if p.is_file())
@@ -227,69 +235,195 @@ def find_dida_runs(root: Path, config: DIDARunConfig) -> dict[str, DIDARun]:
     return {name: run for name, (_, run) in found.items()}
 
 
+def dida_labels(expert: Expert, market: Market, config: DIDARunConfig) -> np.ndarray:
+    """DIDA's labels on ``market``, ``(D, N, 3**n)``: the expert's action on the
+    *labelled state*, for every history of previous actions.
+
+    The labelled state is the undelayed state at each fill instant ``D_j + delay``: what
+    the expert would do there, known in hindsight (:meth:`Expert.label_table`). This is
+    the one place it is chosen; the training labels and the validation agreement both
+    come from here.
+    """
+    return expand_to_histories(expert.label_table(market, config.delay_s), config.n_pending)
+
+
 @dataclass
-class _Resumed:
-    state: DIDAState
+class _Best:
+    """The iteration selected so far (best validation return) and its model, kept in
+    memory and, for an imitator refitted each iteration, in the checkpoint under
+    ``prefix`` (its files ``names``)."""
+
+    score: float = -np.inf
+    iteration: int = 0
+    model: Imitator | None = None
+    prefix: str | None = None
+    names: list[str] = field(default_factory=list)
+
+    def to_json(self) -> dict:
+        return {
+            "score": self.score,
+            "iteration": self.iteration,
+            "prefix": self.prefix,
+            "names": self.names,
+        }
+
+
+@dataclass
+class _Run:
+    """What a run has gathered after its finished iterations: each iteration's tables
+    (``"train"`` and every other year), its score rows, the best iteration so far, the
+    last model (a booster holds every iteration) and the state to continue from."""
+
     tables: dict[int | str, list[np.ndarray]]
-    scores: list[dict]
-    best: dict
+    scores: list[dict] = field(default_factory=list)
+    best: _Best = field(default_factory=_Best)
+    last_model: Imitator | None = None
+    state: DIDAState | None = None
+
+    @property
+    def elapsed_s(self) -> float:
+        return float(self.scores[-1]["elapsed_s"]) if self.scores else 0.0
 
 
-def _read_checkpoint(ckpt: Checkpoint, config: DIDARunConfig, years: list, say) -> _Resumed | None:
-    """The finished iterations a killed run left in ``ckpt``: each iteration's tables,
-    and the state after the last one, every file checked against its recorded hash."""
-    try:
-        prog = ckpt.read()
+class _RunCheckpoint:
+    """A trading DIDA run's checkpoint in the hidden folder beside its stage
+    (:class:`fxdelay.common.checkpoint.Checkpoint`): per finished iteration its tables
+    (``itKKK.npz``); after the last one the buffer's visit counts and training table
+    (``stateKKK.npz``), the model to continue from (``modelKKK_*``) and the best
+    iteration's model (``bestKKK_*``); the index names them with their hashes."""
+
+    def __init__(self, config: DIDARunConfig, final: Path, years: list[int]) -> None:
+        self.config = config
+        self.years: list[int | str] = ["train", *years]
+        self.ckpt = Checkpoint(resume_path(final), {"key": config.key()})
+
+    @property
+    def folder(self) -> Path:
+        return self.ckpt.folder
+
+    def _imitator(self, iteration: int, prefix: str) -> Imitator:
+        c = self.config
+        return load_imitator(
+            c.dida.imitator, self.folder, c.dida.params, c.seed, c.n_pending, iteration, prefix
+        )
+
+    def resume(self, say: Progress) -> _Run | None:
+        """The finished iterations a killed run left (every file checked against its
+        hash), or None, with one line saying why, when there are none to trust."""
+        try:
+            run = self._read()
+        except DamagedFileError as err:
+            say(f"{err.summary}: not resuming from it, DIDA starts over")
+            run = None
+        except Exception as exc:  # numpy/XGBoost/sklearn raise many types on a bad file
+            say(
+                f"the DIDA checkpoint in {self.folder} is unreadable ({type(exc).__name__}): "
+                "DIDA starts over"
+            )
+            run = None
+        if run is None:
+            shutil.rmtree(self.folder, ignore_errors=True)
+            self.ckpt.files = {}
+        else:
+            c = self.config
+            say(
+                f"DIDA seed {c.seed} delay {c.delay_s:g}s: resuming after iteration "
+                f"{len(run.scores)} from {self.folder}"
+            )
+        self.folder.mkdir(parents=True, exist_ok=True)
+        return run
+
+    def _read(self) -> _Run | None:
+        prog = self.ckpt.read()
         if prog is None:
             return None
-        refuse_pickled(ckpt.folder, ckpt.files)
+        refuse_pickled(self.folder, self.ckpt.files)
         done = int(prog["iteration"])
-        tables: dict[int | str, list[np.ndarray]] = {y: [] for y in ["train", *years]}
+        tables: dict[int | str, list[np.ndarray]] = {y: [] for y in self.years}
         for k in range(1, done + 1):
-            with np.load(ckpt.path(f"it{k:03d}.npz")) as z:
+            with np.load(self.ckpt.path(f"it{k:03d}.npz")) as z:
                 for y in tables:
                     tables[y].append(z[f"t_{y}"])
-        with np.load(ckpt.path(f"state{done:03d}.npz")) as z:
+        with np.load(self.ckpt.path(f"state{done:03d}.npz")) as z:
             weights, imitator = z["weights"], z["imitator"]
-        d = config.dida
-        n_pending = config.expert.market.with_delay(config.delay_s).n_pending
-        model = None
-        if prog.get("model_prefix"):
-            model = load_imitator(
-                d.imitator,
-                ckpt.folder,
-                d.params,
-                config.seed,
-                n_pending,
-                done,
-                prog["model_prefix"],
-            )
-        best = dict(prog["best"])
-        best["model"] = None
-        if best.get("prefix"):
-            best["model"] = load_imitator(
-                d.imitator,
-                ckpt.folder,
-                d.params,
-                config.seed,
-                n_pending,
-                best["iteration"],
-                best["prefix"],
-            )
-    except DamagedFileError as err:
-        say(f"{err.summary}: not resuming from it, DIDA starts over")
-        return None
-    except Exception as exc:  # numpy/XGBoost/sklearn raise many types on a bad file
-        say(
-            f"the DIDA checkpoint in {ckpt.folder} is unreadable ({type(exc).__name__}): "
-            "DIDA starts over"
+        model = self._imitator(done, prog["model_prefix"]) if prog.get("model_prefix") else None
+        b = prog["best"]
+        best = _Best(float(b["score"]), int(b["iteration"]), None, b.get("prefix"), b["names"])
+        if best.prefix:
+            best.model = self._imitator(best.iteration, best.prefix)
+        state = DIDAState(done, weights, prog["rng_state"], imitator, model)
+        return _Run(tables, list(prog["scores"]), best, model, state)
+
+    def save(self, rec: DIDARecord, run: _Run) -> None:
+        """Checkpoint iteration ``rec``: its files first, then the index naming them."""
+        i, ckpt = rec.iteration, self.ckpt
+        new = [f"it{i:03d}.npz", f"state{i:03d}.npz"]
+        np.savez_compressed(ckpt.path(new[0]), **{f"t_{y}": run.tables[y][-1] for y in self.years})
+        np.savez_compressed(ckpt.path(new[1]), weights=rec.state.weights, imitator=rec.table)
+        prefix = None
+        if rec.state.model is not None:
+            prefix = f"model{i:03d}_"
+            new += rec.state.model.save(self.folder, prefix)
+        if run.best.prefix == f"best{i:03d}_":
+            new += run.best.names
+        stale = [n for n in ckpt.files if n.startswith(("state", "model", "best"))]
+        stale = [n for n in stale if n not in new and n not in run.best.names]
+        ckpt.commit(
+            {
+                "iteration": i,
+                "rng_state": rec.state.rng_state,
+                "model_prefix": prefix,
+                "scores": run.scores,
+                "best": run.best.to_json(),
+            },
+            written=new,
+            drop=stale,
         )
-        return None
-    state = DIDAState(done, weights, prog["rng_state"], imitator, model)
-    say(
-        f"DIDA seed {config.seed} delay {config.delay_s:g}s: resuming after iteration {done} from {ckpt.folder}"
+
+    def discard(self) -> None:
+        shutil.rmtree(self.folder, ignore_errors=True)
+
+
+def _score_row(
+    rec: DIDARecord,
+    config: DIDARunConfig,
+    train: Market,
+    validation: Market,
+    validation_table: np.ndarray,
+    validation_labels: np.ndarray,
+    elapsed_s: float,
+) -> dict:
+    """One iteration's row of ``scores.json``: the buffer, the timings, the validation
+    year under the delay (return, trades, agreement with the expert's labels) and the
+    training years' annualised return."""
+    delay = config.delay_s
+    res = run_backtest(validation, validation_table, delay_s=delay)
+    fit_res = run_backtest(train, rec.table, delay_s=delay)
+    agreement = imitation_agreement(validation_table, validation_labels, config.n_pending)
+    return {
+        "iteration": rec.iteration,
+        "beta": rec.beta,
+        "buffer_rows": rec.rows,
+        "buffer_visits": rec.weight,
+        "fit_s": round(rec.fit_s, 2),
+        "predict_s": round(rec.predict_s, 2),
+        "validation_return_pct": float(res.stats["Return [%]"]),
+        "validation_trades_per_day": float(res.stats["Trades per Day"]),
+        **{f"validation_{k}": v for k, v in agreement.items()},
+        "train_return_pct": float(fit_res.stats["Return (Ann.) [%]"]),
+        "elapsed_s": round(elapsed_s, 1),
+    }
+
+
+def _progress_line(config: DIDARunConfig, row: dict) -> str:
+    return (
+        f"DIDA seed {config.seed} delay {config.delay_s:g}s: iteration {row['iteration']}/"
+        f"{config.dida.iterations}: validation {row['validation_return_pct']:+.2f} %, "
+        f"{row['validation_trades_per_day']:.1f} trades/day, "
+        f"agreement {row['validation_agreement_expert_path']:.3f} (expert path) / "
+        f"{row['validation_agreement_own_path']:.3f} (own path), {row['buffer_rows']:,} rows, "
+        f"fit {row['fit_s']:.1f} s, tables {row['predict_s']:.1f} s ({row['elapsed_s']:.0f} s)"
     )
-    return _Resumed(state, tables, list(prog["scores"]), best)
 
 
 def train_dida_run(
@@ -300,148 +434,70 @@ def train_dida_run(
     others: list[Market],
     root: Path,
     keep_model: bool = True,
-    progress: Callable[[str], None] | None = None,
+    progress: Progress | None = None,
 ) -> DIDARun:
     """Train DIDA for one expert; score each iteration under the delay on ``validation``;
     store the tables of every iteration on train, validation and ``others``.
 
-    Each finished iteration is checkpointed in a hidden folder beside the stage (its
-    tables, the buffer's visit counts, the generator's state, the booster; then a
-    progress file naming them with their hashes, written last). A run killed at any
-    instant resumes after the last finished iteration and ends identical to an
-    uninterrupted one. Callers hold the stage's lock.
+    Each finished iteration is checkpointed beside the stage (:class:`_RunCheckpoint`):
+    a run killed at any instant resumes after the last finished iteration and ends
+    identical to an uninterrupted one. Callers hold the stage's lock.
     """
     say = progress or (lambda _m: None)
-    delay = config.delay_s
-    n_pending = train.config.with_delay(delay).n_pending
-    labels = expand_to_histories(expert.label_table(train, delay), n_pending)
-    # the expert's labels on the validation year: the held-out agreement of each iteration
-    val_labels = expand_to_histories(expert.label_table(validation, delay), n_pending)
-    cls = imitator_class(config.dida.imitator)
     markets = {validation.years[0]: validation, **{m.years[0]: m for m in others}}
-    feats = {y: m.agent_features() for y, m in markets.items()}
+    val_year = validation.years[0]
+    saves_all = imitator_class(config.dida.imitator).saves_all_iterations
     final = config.folder(root)
-    ckpt = Checkpoint(resume_path(final), {"key": config.key()})
-    resumed = _read_checkpoint(ckpt, config, list(markets), say)
-    if resumed is None:
-        shutil.rmtree(ckpt.folder, ignore_errors=True)
-        ckpt.files = {}
-    ckpt.folder.mkdir(parents=True, exist_ok=True)
-    tables: dict[int | str, list[np.ndarray]] = (
-        resumed.tables if resumed else {"train": [], **{y: [] for y in markets}}
-    )
-    train_tables = tables["train"]
-    scores: list[dict] = resumed.scores if resumed else []
-    best = resumed.best if resumed else {"score": -np.inf, "iteration": 0, "model": None}
-    last: dict = {"model": None}
-    if resumed and resumed.state.model is not None:
-        last["model"] = resumed.state.model
-    started = time.perf_counter()
-    offset = float(scores[-1]["elapsed_s"]) if scores else 0.0
-
-    def on_iteration(it, predicted: dict[str, np.ndarray]) -> None:
-        for y in markets:
-            tables[y].append(predicted[str(y)])
-        res = run_backtest(validation, tables[validation.years[0]][-1], delay_s=delay)
-        fit_res = run_backtest(train, train_tables[-1], delay_s=delay)
-        row = {
-            "iteration": it.iteration,
-            "beta": it.beta,
-            "buffer_rows": it.rows,
-            "buffer_visits": it.weight,
-            "fit_s": round(it.fit_s, 2),
-            "predict_s": round(it.predict_s, 2),
-            "validation_return_pct": float(res.stats["Return [%]"]),
-            "validation_trades_per_day": float(res.stats["Trades per Day"]),
-            **{
-                f"validation_{k}": v
-                for k, v in imitation_agreement(
-                    tables[validation.years[0]][-1], val_labels, n_pending
-                ).items()
-            },
-            "train_return_pct": float(fit_res.stats["Return (Ann.) [%]"]),
-            "elapsed_s": round(offset + time.perf_counter() - started, 1),
-        }
-        scores.append(row)
-        last["model"] = it.model
-        if row["validation_return_pct"] > best["score"]:
-            best.update(
-                score=row["validation_return_pct"],
-                iteration=it.iteration,
-                model=it.model if keep_model else None,
-                prefix=None,
-                names=[],
-            )
-            if keep_model and not cls.saves_all_iterations:
-                best["prefix"] = f"best{it.iteration:03d}_"
-                best["names"] = it.model.save(ckpt.folder, best["prefix"])
-
-    def on_state(state: DIDAState) -> None:
-        i = state.iteration
-        new = [f"it{i:03d}.npz", f"state{i:03d}.npz"]
-        np.savez_compressed(
-            ckpt.path(new[0]), **{f"t_{y}": tables[y][-1] for y in ["train", *markets]}
-        )
-        np.savez_compressed(ckpt.path(new[1]), weights=state.weights, imitator=state.imitator)
-        prefix = None
-        if state.model is not None:
-            prefix = f"model{i:03d}_"
-            new += state.model.save(ckpt.folder, prefix)
-        if best.get("prefix") == f"best{i:03d}_":
-            new += best["names"]
-        stale = [n for n in ckpt.files if n.startswith(("state", "model", "best"))]
-        stale = [n for n in stale if n not in new and n not in best.get("names", [])]
-        ckpt.commit(
-            {
-                "iteration": i,
-                "rng_state": state.rng_state,
-                "model_prefix": prefix,
-                "scores": scores,
-                "best": {k: v for k, v in best.items() if k != "model"},
-            },
-            written=new,
-            drop=stale,
-        )
-        row = scores[-1]
-        say(
-            f"DIDA seed {config.seed} delay {delay:g}s: iteration {i}/{config.dida.iterations}: "
-            f"validation {row['validation_return_pct']:+.2f} %, {row['validation_trades_per_day']:.1f} trades/day, "
-            f"agreement {row['validation_agreement_expert_path']:.3f} (expert path) / "
-            f"{row['validation_agreement_own_path']:.3f} (own path), {row['buffer_rows']:,} rows, "
-            f"fit {row['fit_s']:.1f} s, tables {row['predict_s']:.1f} s ({row['elapsed_s']:.0f} s)"
-        )
-
-    run_dida(
+    ckpt = _RunCheckpoint(config, final, list(markets))
+    run = ckpt.resume(say) or _Run({y: [] for y in ckpt.years})
+    dida = DIDA(
         train.agent_features(),
-        labels,
+        dida_labels(expert, train, config),
         config.dida,
-        n_pending,
+        config.n_pending,
         seed=config.seed,
-        on_iteration=on_iteration,
-        keep_tables=train_tables,
-        extra={str(y): f for y, f in feats.items()},
-        resume=resumed.state if resumed else None,
-        on_state=on_state,
+        extra={str(y): m.agent_features() for y, m in markets.items()},
+        resume=run.state,
     )
-    with staged_dir(final) as tmp:
-        np.savez_compressed(tmp / "tables_train.npz", tables=np.stack(train_tables))
+    val_labels = dida_labels(expert, validation, config)
+    started, offset = time.perf_counter(), run.elapsed_s
+    for rec in dida:
+        run.tables["train"].append(rec.table)
         for y in markets:
-            np.savez_compressed(tmp / f"tables_{y}.npz", tables=np.stack(tables[y]))
-        if cls.saves_all_iterations:
-            last["model"].save(tmp)  # holds every iteration
-        elif keep_model and best["model"] is not None:
-            best["model"].save(tmp)  # the only forest a later command can need
-        write_json_atomic(tmp / "scores.json", scores)
+            run.tables[y].append(rec.tables[str(y)])
+        elapsed = offset + time.perf_counter() - started
+        row = _score_row(
+            rec, config, train, validation, rec.tables[str(val_year)], val_labels, elapsed
+        )
+        run.scores.append(row)
+        run.last_model = rec.model
+        if row["validation_return_pct"] > run.best.score:
+            run.best = _Best(row["validation_return_pct"], rec.iteration)
+            if keep_model:
+                run.best.model = rec.model
+                if not saves_all:  # refitted each iteration: the checkpoint must hold it
+                    run.best.prefix = f"best{rec.iteration:03d}_"
+                    run.best.names = rec.model.save(ckpt.folder, run.best.prefix)
+        ckpt.save(rec, run)
+        say(_progress_line(config, row))
+    with staged_dir(final) as tmp:
+        for y, tables in run.tables.items():
+            np.savez_compressed(tmp / f"tables_{y}.npz", tables=np.stack(tables))
+        if saves_all:
+            run.last_model.save(tmp)  # holds every iteration
+        elif keep_model and run.best.model is not None:
+            run.best.model.save(tmp)  # the only forest a later command can need
+        write_json_atomic(tmp / "scores.json", run.scores)
         write_manifest(
             tmp,
             kind="dida",
             config=config,
             key=config.key(),
-            selected_iteration=int(best["iteration"]),
+            selected_iteration=run.best.iteration,
             years=sorted(markets),
             train_years=train.years,
             expert_iteration=expert.iteration,
-            train_seconds=scores[-1]["elapsed_s"] if scores else 0.0,
+            train_seconds=run.elapsed_s,
         )
-    shutil.rmtree(ckpt.folder, ignore_errors=True)
+    ckpt.discard()
     return read_dida_run(config, final)
