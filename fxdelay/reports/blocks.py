@@ -481,6 +481,9 @@ def bench_summary(results: Results) -> str:
     rows = []
     for path in results.glob("bench/*.json"):
         rel = f"bench/{path.name}"
+        if "figures" not in results.json(rel):  # a script not yet on benchmarks/timing.py
+            rows.append([path.stem, "(its own format)", f"`docs/results/bench/{path.name}`"])
+            continue
         f, facts = _bench(results, rel)
         for what, value in _bench_lines(path.stem, f):
             rows.append([path.stem, what, value])
