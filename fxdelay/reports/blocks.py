@@ -406,15 +406,27 @@ BENCH_CONTROL = "bench/control.json"
 
 
 def _bench(results: Results, rel: str) -> tuple[dict, str]:
+    """A benchmark file's figures and one line of what it was measured on. Reads the shared
+    format (``benchmarks/timing.py:write_result``: ``figures``, ``machine``) and the
+    per-case one (``cases``, ``machine_after``) some scripts write."""
     b = results.json(rel)
-    m = b["machine"]
-    load = m.get("load_average_1_5_15") or ["?"]
+    m = b.get("machine") or b.get("machine_after") or {}
+    load = m.get("load_average_1_5_15") or m.get("load_average") or ["?"]
+    when = b.get("measured_utc") or b.get("measured_at_utc") or "?"
     facts = (
-        f"`{b['command']}` at commit `{(b.get('commit') or 'unknown')[:10]}`, {b['measured_utc']}, "
-        f"{m['cores']} cores, load average {load[0]} when it finished, torch "
-        f"{m['versions'].get('torch', '?')}"
+        f"`{b.get('command', '?')}` at commit `{(b.get('commit') or 'unknown')[:10]}`, {when}, "
+        f"{m.get('cores', m.get('cpus', '?'))} cores, load average "
+        f"{round(load[0], 2) if isinstance(load[0], float) else load[0]} when it finished, torch "
+        f"{m.get('versions', {}).get('torch', '?')}"
     )
-    return b["figures"], facts
+    return b.get("figures", b.get("cases", {})), facts
+
+
+def _iteration_costs(its: list[dict]) -> tuple[list[float], list[float]]:
+    """Wall and CPU seconds per DIDA iteration, in either key style of bench_learning."""
+    wall = [r.get("iteration_wall_s", r.get("fit_s", 0) + r.get("tables_s", 0)) for r in its]
+    cpu = [r.get("iteration_cpu_s", r.get("cpu_s", float("nan"))) for r in its]
+    return wall, cpu
 
 
 def control_throughput(results: Results) -> str:
@@ -481,7 +493,8 @@ def bench_summary(results: Results) -> str:
     rows = []
     for path in results.glob("bench/*.json"):
         rel = f"bench/{path.name}"
-        if "figures" not in results.json(rel):  # a script not yet on benchmarks/timing.py
+        b = results.json(rel)
+        if "figures" not in b and "cases" not in b:  # a script not yet on benchmarks/timing.py
             rows.append([path.stem, "(its own format)", f"`docs/results/bench/{path.name}`"])
             continue
         f, facts = _bench(results, rel)
@@ -526,14 +539,13 @@ def _bench_lines(name: str, f: dict) -> list[tuple[str, str]]:
                     f"{f['fqi-nine-pairs']['s_per_iteration']:.1f} s",
                 )
             )
-        for case in ("dida-extra-trees", "dida-xgboost", "dida-paper"):
-            if case in f:
-                its = f[case]["iterations"]
-                wall = [r["fit_s"] + r["tables_s"] for r in its]
+        for case, v in f.items():
+            if case.startswith("dida-") and isinstance(v, dict) and v.get("iterations"):
+                wall, _ = _iteration_costs(v["iterations"])
                 out.append(
                     (
                         f"{case} iteration (fit + tables)",
-                        f"{seeds_text(wall, 1, sign=False).replace(' (1 seed)', '')} s wall over {len(its)} iteration(s)",
+                        f"{np.mean(wall):.1f} s wall, mean of {len(wall)} iteration(s)",
                     )
                 )
         return out
@@ -549,16 +561,15 @@ def imitators_cost(results: Results) -> str:
     """What a DIDA iteration costs per imitator, from ``benchmarks/bench_learning.py``."""
     f, facts = _bench(results, "bench/learning.json")
     rows = []
-    for case, label in (("dida-extra-trees", "Extra Trees (default params)"), ("dida-xgboost", "boosted (xgboost)"), ("dida-paper", "the paper's forest (raw lags, 200 trees)")):  # fmt: skip
-        if case not in f:
+    for case, v in f.items():
+        if not (case.startswith("dida-") and isinstance(v, dict) and v.get("iterations")):
             continue
-        its = f[case]["iterations"]
-        wall = [r["fit_s"] + r["tables_s"] for r in its]
-        cpu = [r["cpu_s"] for r in its]
+        its = v["iterations"]
+        wall, cpu = _iteration_costs(its)
         last = its[-1]
         rows.append(
             [
-                label,
+                f"`{case}`: {v.get('config', '')}",
                 len(its),
                 f"{np.mean(wall):.1f}",
                 f"{np.mean(cpu):.1f}",
