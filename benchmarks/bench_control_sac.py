@@ -23,7 +23,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import subprocess
 import sys
 import time
@@ -83,24 +82,6 @@ def _time_trpo(env_id: str, steps: int) -> dict[str, Any]:
     }
 
 
-def _machine() -> dict[str, Any]:
-    cpu = ""
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return {
-        "cpu": cpu,
-        "cores": os.cpu_count(),
-        "load_average": os.getloadavg(),
-        "platform": platform.platform(),
-        "python": platform.python_version(),
-    }
-
-
 def _one_thread() -> None:
     os.environ.setdefault(
         "XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
@@ -129,6 +110,7 @@ def main(argv: list[str] | None = None) -> int:
     if a.only_sbx:  # child process: print SBX's timing as JSON
         print(json.dumps(_time_sac("sbx", a.env, a.sac_steps)))
         return 0
+    from fxdelay.common.machine import machine_facts
     from fxdelay.common.manifest import library_versions, write_json_atomic
 
     load_before = os.getloadavg()
@@ -175,7 +157,7 @@ def main(argv: list[str] | None = None) -> int:
         "what": f"training steps/s on the delayed (d=5, augmented-state) {a.env}, one thread each",
         "command": " ".join([Path(sys.executable).name, *sys.argv]),
         "measured_at_utc": time.strftime("%Y-%m-%d %H:%M", time.gmtime()),
-        "machine": {**_machine(), "load_average_before": load_before},
+        "machine": {**machine_facts(), "load_average_before": load_before},
         "versions": library_versions(),
         "results": rows,
     }

@@ -18,7 +18,6 @@ import argparse
 import dataclasses
 import json
 import os
-import subprocess
 import tempfile
 import time
 from pathlib import Path
@@ -26,6 +25,7 @@ from pathlib import Path
 import joblib
 from timing import timed_cpu
 
+from fxdelay.common.machine import git_commit, machine_facts
 from fxdelay.common.manifest import library_versions, to_jsonable, write_json_atomic
 from fxdelay.learning.dida import DIDA, DIDAConfig, expand_to_histories
 from fxdelay.learning.expert import load_expert
@@ -89,7 +89,8 @@ def main() -> None:
         "command": "python benchmarks/bench_forest_store.py "
         + " ".join(f"--{k.replace('_', '-')} {v}" for k, v in vars(a).items() if k != "paper")
         + (" --paper" if a.paper else ""),
-        "commit": _commit(),
+        "commit": git_commit() or "unknown",
+        "machine": machine_facts(),
         "expert": str(a.expert),
         "expert_stage": ecfg.folder_name(),
         "train_years": list(ecfg.train_years),
@@ -122,15 +123,6 @@ def _table(forests, block, like):
     im = type(like)(like.params, like.seed, like.n_pending)
     im.forests, im.iteration = forests, like.iteration
     return im.table(block)
-
-
-def _commit() -> str:
-    try:
-        return subprocess.run(
-            ["git", "rev-parse", "HEAD"], cwd=REPO, capture_output=True, text=True, check=True
-        ).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
 
 
 if __name__ == "__main__":
