@@ -14,7 +14,8 @@ is its own:
   ``min_samples_split=100``, sqrt features, one forest) for one iteration, and the
   ratio of the default Extra Trees iteration to it.
 
-Wall times depend on what else runs on the machine; CPU seconds less so.
+Wall times depend on what else runs on the machine; CPU seconds less so. Writes every
+case's figures with the machine's facts to ``docs/results/bench/learning.json``.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from timing import write_result
 
 
 def _markets(state: str | None = None):
@@ -76,7 +78,7 @@ def case_fqi_nine_pairs() -> dict:
 def case_dida(which: str, iterations: int) -> dict:
     import dataclasses
 
-    from fxdelay.learning.dida import DIDAConfig, imitation_agreement, run_dida
+    from fxdelay.learning.dida import DIDA, DIDAConfig, imitation_agreement
     from fxdelay.pipeline import Pipeline, RunConfig
 
     cfg = {
@@ -95,7 +97,8 @@ def case_dida(which: str, iterations: int) -> dict:
     size = {}
     clock = [time.process_time()]
 
-    def cb(it, tables):
+    def record(it):
+        tables = it.tables
         cpu = time.process_time() - clock[0]
         with tempfile.TemporaryDirectory() as d:
             it.model.save(Path(d))
@@ -114,14 +117,9 @@ def case_dida(which: str, iterations: int) -> dict:
         )
         clock[0] = time.process_time()
 
-    run_dida(
-        train.agent_features(),
-        labels,
-        cfg.dida,
-        1,
-        on_iteration=cb,
-        extra={"val": val.agent_features(), "test": test.agent_features()},
-    )
+    extra = {"val": val.agent_features(), "test": test.agent_features()}
+    for it in DIDA(train.agent_features(), labels, cfg.dida, 1, extra=extra):
+        record(it)
     return {"config": cfg.dida.describe(), "state": cfg.market.state, "iterations": rows, **size}
 
 
@@ -171,6 +169,8 @@ def main() -> None:
             f"vs {p['model_mb']:.1f} MB, held-out agreement (own path) "
             f"{e[-1]['agreement_own_path']:.3f} vs {p['agreement_own_path']:.3f}"
         )
+    if results:
+        write_result("learning", results)
 
 
 if __name__ == "__main__":
