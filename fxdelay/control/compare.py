@@ -292,28 +292,37 @@ def variant_rows(root: Path, budget: int = 200_000) -> list[dict[str, Any]]:
                 "folder": folder,
                 "normalised": vals,
                 "minus_today": paired_difference(vals, ref),
-                "final30": _final30(root / folder),
+                "final30": _final30(root / folder, c),
             }
         )
     return rows
 
 
-def _final30(folder: Path) -> dict[str, Any] | None:
+def _final30(folder: Path, c: Curves) -> dict[int, float] | None:
+    """Normalised final score per seed on 30 test episodes (``diagnose final``), if run."""
     f = folder / "final30.json"
-    return json.loads(f.read_text()) if f.is_file() else None
+    if not f.is_file():
+        return None
+    out = {}
+    for v in json.loads(f.read_text()).values():
+        out[int(v["seed"])] = c.normalised(int(v["seed"]), float(v["mean"]))
+    return out
 
 
 def variants_markdown(rows: Sequence[Mapping[str, Any]], budget: int = 200_000) -> str:
     lines = [
         f"| HalfCheetah-v5, delay 5, {budget:,} own steps | seeds | normalised (10 test "
-        "episodes, mean ± std) | variant − today's DIDA, paired (95 % t) | folder |",
-        "|---|---|---|---|---|",
+        "episodes, mean ± std) | variant − today's DIDA, paired (95 % t) | final policy on 30 "
+        "test episodes, normalised | folder |",
+        "|---|---|---|---|---|---|",
     ]
     for r in rows:
         diff = _fmt_diff(r["minus_today"]) if "minus_today" in r else ""
+        f30 = r.get("final30")
+        f30s = _fmt_ms(list(f30.values())) if f30 else "not run"
         lines.append(
             f"| {r['variant']} | {len(r['normalised'])} | "
-            f"{_fmt_ms(list(r['normalised'].values()))} | {diff} | `{r['folder']}/` |"
+            f"{_fmt_ms(list(r['normalised'].values()))} | {diff} | {f30s} | `{r['folder']}/` |"
         )
     return "\n".join(lines) + "\n"
 
