@@ -24,6 +24,11 @@ def finish(
     ax.set_title(title)
     ax.grid(alpha=0.3)
     ax.legend(**(legend or {"fontsize": 8}))
+    return save(fig, path, dpi)
+
+
+def save(fig: Figure, path: Path, dpi: float | None = None) -> Path:
+    """Tight layout, the folder, then the PNG (figures of several panels style their own)."""
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 from scipy import stats
 
+from fxdelay.common.figures import finish, save
 from fxdelay.common.manifest import write_json_atomic
 
 #: Per task: method -> (sweep folder, method name in it). The curated set the comparison
@@ -265,9 +266,7 @@ def plot_comparison(task: str, methods: Mapping[str, Curves], path: Path) -> Pat
     axes[0].set_ylabel("normalised score (mean ± std over seeds)")
     axes[1].legend(fontsize=7, loc="lower right")
     fig.suptitle(f"{task}: DIDA and the delayed baselines, held-out test episodes")
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
+    save(fig, path, dpi=110)
     plt.close(fig)
     return path
 
@@ -403,16 +402,15 @@ def plot_delays(rows: Sequence[Mapping[str, Any]], path: Path) -> Path:
         "k--",
         label="expert, undelayed",
     )
-    ax.set(
-        xlabel="delay (steps)",
-        ylabel="mean episode return (held-out test episodes)",
-        title="Pendulum-v1: return vs delay, fixed hyper-parameters",
+    finish(
+        fig,
+        ax,
+        "delay (steps)",
+        "mean episode return (held-out test episodes)",
+        "Pendulum-v1: return vs delay, fixed hyper-parameters",
+        path,
+        dpi=110,
     )
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
 

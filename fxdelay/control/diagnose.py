@@ -23,6 +23,7 @@ import numpy as np
 import torch
 
 from fxdelay.common.errors import ConfigError
+from fxdelay.common.figures import save
 from fxdelay.common.manifest import write_json_atomic, write_manifest
 from fxdelay.control.dida import DIDA
 from fxdelay.control.envs import eval_seed, evaluate, make_delayed_env
@@ -158,9 +159,7 @@ def plot_profiles(profiles: dict[str, dict[str, Any]], path: Path) -> Path:
     for ax in axes:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
+    save(fig, path, dpi=110)
     plt.close(fig)
     return path
 

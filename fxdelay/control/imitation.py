@@ -71,6 +71,8 @@ class Imitation:
     extra_dim: int = 0
     #: network outputs beside the action's (a log-std head, a state prediction)
     extra_out: int = 0
+    #: store the true current state beside the label (``extra_dim`` = its size)
+    stores_true_state: ClassVar[bool] = False
 
     def __init__(
         self,
@@ -89,10 +91,14 @@ class Imitation:
         self.loss_fn: nn.Module = nn.CrossEntropyLoss() if discrete else nn.MSELoss()
         if type(self) is not Imitation and not isinstance(action_space, spaces.Box):
             raise ConfigError(f"DIDA loss {self.name!r} needs a Box action space")
+        if self.stores_true_state:
+            self.extra_dim = self.state_dim
 
     def extras(self, true_states: np.ndarray) -> np.ndarray | None:
         """Extra label columns for a batch of true current states (None: nothing extra)."""
-        return None
+        if not self.stores_true_state:
+            return None
+        return np.asarray(true_states, dtype=np.float32).reshape(len(true_states), -1)
 
     def build_net(
         self, in_dim: int, out_dim: int, net_arch: tuple[int, ...], activation: str
@@ -113,16 +119,13 @@ class CriticImitation(Imitation):
 
     name = "critic"
     default_weight = 2.5
+    stores_true_state = True
 
     def __init__(self, expert: Any, state_dim: int, action_space: spaces.Space, *a, **k) -> None:
         super().__init__(expert, state_dim, action_space, *a, **k)
         self.critic = _sb3_model(expert, self.name, "critic").critic
         for p in self.critic.parameters():
             p.requires_grad_(False)
-        self.extra_dim = self.state_dim
-
-    def extras(self, true_states: np.ndarray) -> np.ndarray:
-        return np.asarray(true_states, dtype=np.float32).reshape(len(true_states), -1)
 
     def q_value(self, states: torch.Tensor, scaled_actions: torch.Tensor) -> torch.Tensor:
         """The smaller of SAC's twin critics (as SAC's own actor loss uses), actions in
@@ -194,14 +197,11 @@ class BeliefImitation(Imitation):
 
     name = "belief"
     default_weight = 1.0
+    stores_true_state = True
 
-    def __init__(self, expert: Any, state_dim: int, action_space: spaces.Space, *a, **k) -> None:
-        super().__init__(expert, state_dim, action_space, *a, **k)
-        self.extra_dim = self.state_dim
-        self.extra_out = self.state_dim
-
-    def extras(self, true_states: np.ndarray) -> np.ndarray:
-        return np.asarray(true_states, dtype=np.float32).reshape(len(true_states), -1)
+    @property
+    def extra_out(self) -> int:  # type: ignore[override]
+        return self.state_dim
 
     def build_net(self, in_dim, out_dim, net_arch, activation):  # noqa: ANN001, ANN201
         return BeliefNet(in_dim, out_dim, self.state_dim, net_arch, activation)
