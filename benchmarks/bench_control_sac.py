@@ -8,7 +8,11 @@ Run: ``python benchmarks/bench_control_sac.py [--env HalfCheetah-v5] [--sac-step
 - **SB3 SAC, "train every 50 steps"** (``train_freq=50, gradient_steps=50``): the same
   number of gradient steps in bursts, as the paper's baselines were run;
 - **SBX SAC** (JAX, ``sbx-rl``) with SB3's default hyper-parameters, when ``--sbx-python``
-  names an interpreter that has it (it is an optional extra, not a core dependency);
+  names an interpreter that has it. It is not a dependency of fxdelay: ``sbx-rl`` 0.28 pulls
+  jax/jaxlib 0.10, flax, optax, tfp-nightly and orbax-checkpoint (which brings gcsfs and the
+  Google Cloud storage clients), about 45 packages, no CUDA and no second torch. The
+  measured run used a separate venv (``python -m venv``, a ``.pth`` line pointing at the
+  project venv's site-packages for torch/SB3, then ``pip install sbx-rl``);
 - **SB3-contrib TRPO** (SB3's defaults, 2,048-step rollouts).
 
 Each SAC variant first collects ``learning_starts`` = 500 random steps (not timed), then
