@@ -87,7 +87,7 @@ def test_wording_comes_from_the_interval():
     )
     assert verdict(iv(0.84, 0.30, 1.43)) == "+0.84 [+0.30, +1.43], more than noise"
     assert verdict(iv(-0.5, -0.9, -0.1)).endswith("more than noise")
-    assert verdict(iv(0.0, 0.0, 0.0)) == "identical on every day"
+    assert verdict(iv(0.0, 0.0, 0.0)) == "identical in every pair (the two never differ)"
 
 
 def test_seed_spread_is_ddof_1_and_one_seed_says_so():

@@ -40,11 +40,11 @@ def p_text(p: float) -> str:
 
 def verdict(iv: Interval, digits: int = 2, unit: str = "") -> str:
     """The words of a comparison, chosen by its interval: "more than noise" only where
-    the interval excludes 0, else "no detectable difference" ("identical on every day"
+    the interval excludes 0, else "no detectable difference" ("identical in every pair"
     where the two never differ, e.g. two fill models at a bar boundary)."""
     span = f"[{iv.low:+.{digits}f}, {iv.high:+.{digits}f}]{unit}"
     if iv.low == iv.high == iv.estimate == 0:
-        return "identical on every day"
+        return "identical in every pair (the two never differ)"
     if iv.excludes_zero:
         return f"{iv.estimate:+.{digits}f}{unit} {span}, more than noise"
     return f"no detectable difference ({iv.estimate:+.{digits}f}{unit}, interval {span})"
