@@ -73,56 +73,149 @@ def case_fqi_nine_pairs() -> dict:
     return {"rows": len(x), "s_per_iteration": time.perf_counter() - t}
 
 
-def case_dida(which: str, iterations: int) -> dict:
+# The Extra Trees settings before issue 18 (30 trees, bootstraps of 50,000 rows), kept
+# here only so that the bench can show the default's before/after on the same machine.
+ET_BEFORE = {"n_estimators": 30, "max_samples": 50_000}
+
+
+def case_dida(which: str, iterations: int, seed: int = 0) -> dict:
     import dataclasses
 
+    from fxdelay.backtest.engine import run_backtest
     from fxdelay.learning.dida import DIDAConfig, imitation_agreement, run_dida
+    from fxdelay.learning.imitators import ExtraTreesParams
     from fxdelay.pipeline import Pipeline, RunConfig
 
     cfg = {
         "xgboost": RunConfig(dida=DIDAConfig(imitator="xgboost")),
         "extra-trees": RunConfig(dida=DIDAConfig(imitator="extra-trees")),
+        "extra-trees-before": RunConfig(
+            dida=DIDAConfig(imitator="extra-trees", params=ExtraTreesParams(**ET_BEFORE))
+        ),
         "paper": RunConfig.paper(),
     }[which]
     cfg = dataclasses.replace(cfg, dida=dataclasses.replace(cfg.dida, iterations=iterations))
     pipe = Pipeline(cfg, progress=None)
     train, val, test = pipe.market(cfg.train_years), pipe.market(2018), pipe.market(2019)
-    # the real seed-0 expert of this configuration (trained first if not cached)
-    expert = pipe.expert(0)
+    # the real expert of this configuration and seed (trained first if not cached)
+    expert = pipe.expert(seed)
     labels = expert.label_table(train)
     val_labels = expert.label_table(val)
     rows = []
-    size = {}
-    clock = [time.process_time()]
+    daily = {}
+    clock = [time.perf_counter(), time.process_time()]
 
     def cb(it, tables):
-        cpu = time.process_time() - clock[0]
+        wall, cpu = time.perf_counter() - clock[0], time.process_time() - clock[1]
         with tempfile.TemporaryDirectory() as d:
             it.model.save(Path(d))
             mb = sum(p.stat().st_size for p in Path(d).iterdir()) / 1e6
         agree = imitation_agreement(tables["val"], val_labels, 1)
+        res = run_backtest(val, tables["val"], delay_s=cfg.market.delay_s)
+        daily[it.iteration] = res.daily.to_numpy().tolist()
         rows.append(
             {
                 "iteration": it.iteration,
                 "rows": it.rows,
-                "fit_s": round(it.fit_s, 1),
-                "tables_s": round(it.predict_s, 1),
-                "cpu_s": round(cpu, 1),
+                "fit_s": round(it.fit_s, 2),
+                "tables_s": round(it.predict_s, 2),
+                "iteration_wall_s": round(wall, 2),
+                "iteration_cpu_s": round(cpu, 2),
                 "model_mb": round(mb, 2),
+                "validation_return_pct": round(float(res.stats["Return [%]"]), 4),
                 **{k: round(v, 4) for k, v in agree.items()},
             }
         )
-        clock[0] = time.process_time()
+        clock[0], clock[1] = time.perf_counter(), time.process_time()
 
     run_dida(
         train.agent_features(),
         labels,
         cfg.dida,
         1,
+        seed=seed,
         on_iteration=cb,
         extra={"val": val.agent_features(), "test": test.agent_features()},
     )
-    return {"config": cfg.dida.describe(), "state": cfg.market.state, "iterations": rows, **size}
+    return {
+        "config": cfg.dida.describe(),
+        "params": dataclasses.asdict(cfg.dida.params),
+        "state": cfg.market.state,
+        "seed": seed,
+        "iterations": rows,
+        "validation_daily": daily,
+    }
+
+
+def _machine() -> dict:
+    import os
+    import platform
+
+    from fxdelay.common.manifest import library_versions
+
+    model = ""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {
+        "cpus": os.cpu_count(),
+        "cpu_model": model,
+        "platform": platform.platform(),
+        "load_average": list(os.getloadavg()),
+        "versions": library_versions(),
+    }
+
+
+def _commit() -> str:
+    res = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True)
+    return res.stdout.strip()
+
+
+def compare_extra_trees(results: dict) -> dict | None:
+    """The default Extra Trees against their settings before issue 18, per seed: wall
+    and CPU seconds per iteration, and the differences in held-out agreement and 2018
+    validation return (paired day-block bootstrap intervals, at each run's best
+    iteration on 2018, the iteration the pipeline would keep)."""
+    from fxdelay.backtest.uncertainty import paired_bootstrap
+
+    out = {}
+    for name, res in results.items():
+        if not name.startswith("dida-extra-trees-before"):
+            continue
+        after = results.get(name.replace("-before", ""))
+        if after is None:
+            continue
+        b_rows, a_rows = res["iterations"], after["iterations"]
+        bb = max(b_rows, key=lambda r: r["validation_return_pct"])
+        ab = max(a_rows, key=lambda r: r["validation_return_pct"])
+        daily_a = {int(k): v for k, v in after["validation_daily"].items()}
+        daily_b = {int(k): v for k, v in res["validation_daily"].items()}
+        diff = paired_bootstrap(
+            daily_a[ab["iteration"]], daily_b[bb["iteration"]], what="validation, after - before"
+        )
+        mean = lambda rows, k: sum(r[k] for r in rows) / len(rows)  # noqa: E731
+        out[f"seed{res['seed']}"] = {
+            "before_wall_s": mean(b_rows, "iteration_wall_s"),
+            "after_wall_s": mean(a_rows, "iteration_wall_s"),
+            "before_cpu_s": mean(b_rows, "iteration_cpu_s"),
+            "after_cpu_s": mean(a_rows, "iteration_cpu_s"),
+            "before_best_validation_pct": bb["validation_return_pct"],
+            "after_best_validation_pct": ab["validation_return_pct"],
+            "validation_after_minus_before": diff.as_dict(),
+            "agreement_expert_path_before_after": [
+                mean(b_rows, "agreement_expert_path"),
+                mean(a_rows, "agreement_expert_path"),
+            ],
+            "agreement_own_path_before_after": [
+                mean(b_rows, "agreement_own_path"),
+                mean(a_rows, "agreement_own_path"),
+            ],
+        }
+    return out or None
 
 
 CASES = {
@@ -130,8 +223,12 @@ CASES = {
     "fqi-nine-pairs": lambda: case_fqi_nine_pairs(),
     "dida-xgboost": lambda: case_dida("xgboost", 5),
     "dida-extra-trees": lambda: case_dida("extra-trees", 5),
+    "dida-extra-trees-before": lambda: case_dida("extra-trees-before", 5),
+    "dida-extra-trees-seed1": lambda: case_dida("extra-trees", 5, seed=1),
+    "dida-extra-trees-before-seed1": lambda: case_dida("extra-trees-before", 5, seed=1),
     "dida-paper": lambda: case_dida("paper", 1),
 }
+OUT = Path(__file__).resolve().parent.parent / "docs" / "results" / "bench" / "learning.json"
 
 
 def run_case(name: str) -> None:
@@ -142,6 +239,7 @@ def run_case(name: str) -> None:
 
 def main() -> None:
     names = sys.argv[1:] or list(CASES)
+    machine_before = _machine()
     results = {}
     for name in names:
         res = subprocess.run(
@@ -171,6 +269,34 @@ def main() -> None:
             f"vs {p['model_mb']:.1f} MB, held-out agreement (own path) "
             f"{e[-1]['agreement_own_path']:.3f} vs {p['agreement_own_path']:.3f}"
         )
+    comparison = compare_extra_trees(results)
+    if comparison:
+        for seed, c in comparison.items():
+            v = c["validation_after_minus_before"]
+            print(
+                f"Extra Trees {seed}: {c['before_wall_s']:.1f} -> {c['after_wall_s']:.1f} s wall, "
+                f"{c['before_cpu_s']:.1f} -> {c['after_cpu_s']:.1f} CPU-s per iteration; best 2018 "
+                f"validation {c['before_best_validation_pct']:+.2f} -> {c['after_best_validation_pct']:+.2f} % "
+                f"(after - before {v['estimate']:+.2f} [{v['ci_low']:+.2f}, {v['ci_high']:+.2f}], "
+                f"p = {v['p_value']:.2f})"
+            )
+    OUT.parent.mkdir(parents=True, exist_ok=True)
+    previous = json.loads(OUT.read_text()) if OUT.exists() else {}
+    cases = {**previous.get("cases", {}), **results}
+    for res in cases.values():  # the daily series served the intervals; too long to keep
+        res.pop("validation_daily", None)
+    doc = {
+        "command": "python benchmarks/bench_learning.py " + " ".join(sys.argv[1:]),
+        "commit": _commit(),
+        "machine_before": machine_before,
+        "machine_after": _machine(),
+        "note": "wall seconds depend on what else runs on the 2-core machine (see the load "
+        "averages); CPU seconds (this process, all threads) less so",
+        "cases": cases,
+        "extra_trees_before_after": comparison or previous.get("extra_trees_before_after"),
+    }
+    OUT.write_text(json.dumps(doc, indent=2, sort_keys=True) + "\n")
+    print(f"wrote {OUT}")
 
 
 if __name__ == "__main__":

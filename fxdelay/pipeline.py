@@ -35,6 +35,7 @@ from fxdelay.learning.dida_run import (
 from fxdelay.learning.expert import Expert, ExpertConfig, expert_dir, load_expert, train_expert
 from fxdelay.learning.fqi import FQIConfig
 from fxdelay.market.config import MarketConfig
+from fxdelay.market.label_worlds import check_trainable
 from fxdelay.market.market import Market, build_market
 
 
@@ -59,8 +60,12 @@ class RunConfig:
     # naively under the delay. One more full DIDA run per seed.
     decompose: bool = True
     bootstrap: BootstrapConfig = field(default_factory=BootstrapConfig)
+    # The price DIDA's expert sees at the fill instant when it labels
+    # (fxdelay.market.label_worlds): "bars" (the bar's open), "bridge[:SEED]" or "line"
+    label_world: str = "bars"
 
     def __post_init__(self) -> None:
+        check_trainable(self.label_world)  # one sentence for an unknown or tick-only world
         if self.validation_year in self.train_years:
             raise ConfigError(f"validation year {self.validation_year} is also a training year")
         if not self.seeds:
@@ -97,7 +102,9 @@ class RunConfig:
         dida = self.dida
         if delay != self.market.delay_s and not full:
             dida = dataclasses.replace(dida, iterations=min(dida.iterations, self.sweep_iterations))
-        return DIDARunConfig(self.expert, dida, delay, seed)
+        # at 0 s the fill is at the bar boundary, where no world has moved: one run serves all
+        world = self.label_world if delay > 0 else "bars"
+        return DIDARunConfig(self.expert, dida, delay, seed, world)
 
 
 class Pipeline:

@@ -19,7 +19,7 @@ REPO = Path(__file__).resolve().parents[1]
 TINY = RunConfig(
     market=MarketConfig(session_start="07:00", session_end="08:00"),
     fqi=FQIConfig(iterations=4),
-    dida=DIDAConfig(iterations=4),
+    dida=DIDAConfig(iterations=4, imitator="xgboost"),
     train_years=(2016,),
     validation_year=2018,
     seeds=(0,),
@@ -39,6 +39,8 @@ TINY_ARGS = [
     "2018",
     "--seeds",
     "0",
+    "--imitator",
+    "xgboost",
     "--no-decompose",
     "--resamples",
     "199",

@@ -69,6 +69,7 @@ IMITATORS = {
     ),
     "xgboost": DIDAConfig(
         iterations=3,
+        imitator="xgboost",
         params=BoostedParams(
             rounds=10, learning_rate=0.3, min_child_weight=50, max_depth=3, threads=1
         ),
@@ -400,7 +401,7 @@ def test_incremental_margins_equal_a_full_prediction():
     """The boosted imitator adds only new rounds to a block's margins; that must agree
     with predicting the booster's whole prefix on a fresh block."""
     feats, labels, _ = synthetic(30, 40, seed=4)
-    cfg = DIDAConfig(iterations=3, params=BoostedParams(rounds=5, threads=1))
+    cfg = DIDAConfig(iterations=3, imitator="xgboost", params=BoostedParams(rounds=5, threads=1))
     got, models = [], []
 
     def keep(it, tables):
@@ -565,6 +566,7 @@ def test_boosted_dida_resumes_from_its_model_to_identical_tables():
     feats, labels, _ = synthetic(20, 30, seed=7)
     cfg = DIDAConfig(
         iterations=3,
+        imitator="xgboost",
         params=BoostedParams(rounds=3, max_depth=3, min_child_weight=5, threads=1),
     )
     kept: list[np.ndarray] = []

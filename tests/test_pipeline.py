@@ -21,7 +21,7 @@ from fxdelay.reports import load_report, write_year_report
 SMALL = RunConfig(
     market=MarketConfig(session_start="07:00", session_end="08:00"),
     fqi=FQIConfig(iterations=2, xgb=XGBParams(n_estimators=10, min_child_weight=200)),
-    dida=DIDAConfig(iterations=3, params=BoostedParams(rounds=4)),
+    dida=DIDAConfig(iterations=3, imitator="xgboost", params=BoostedParams(rounds=4)),
     train_years=(2016,),
     validation_year=2018,
     seeds=(0, 1),
@@ -38,6 +38,8 @@ SMALL_ARGS = [
     "2016",
     "--validation",
     "2018",
+    "--imitator",
+    "xgboost",
     "--sweep-iterations",
     "2",
 ]

@@ -13,6 +13,7 @@ from fxdelay.learning.dida import DIDAConfig
 from fxdelay.learning.fqi import FQIConfig, XGBParams
 from fxdelay.learning.imitators import imitator_names
 from fxdelay.market.config import STATES, MarketConfig
+from fxdelay.market.label_worlds import LABEL_WORLDS, label_world_names
 from fxdelay.market.prices import PRICE_MODELS
 from fxdelay.pipeline import RunConfig
 
@@ -134,6 +135,15 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
         "across iterations); README compares them",
     )
     g.add_argument(
+        "--label-world",
+        default=D.label_world,
+        metavar="{" + ",".join(label_world_names()) + "}",
+        help="the price DIDA's expert sees at the fill instant when it labels (default "
+        f"{D.label_world}): "
+        + "; ".join(f"'{n}': {LABEL_WORLDS[n].help}" for n in label_world_names())
+        + ". DIDA's inputs stay the bar-close state in every world",
+    )
+    g.add_argument(
         "--beta",
         default=D.dida.beta,
         choices=["paper", "linear", "exponential"],
@@ -214,6 +224,7 @@ def run_config_from_args(a: argparse.Namespace) -> RunConfig:
         seeds=tuple(a.seeds),
         sweep_iterations=a.sweep_iterations,
         decompose=not a.no_decompose,
+        label_world=a.label_world,
         bootstrap=BootstrapConfig(
             block_days=a.block_days, n_resamples=a.resamples, seed=a.bootstrap_seed
         ),

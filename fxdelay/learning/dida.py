@@ -44,12 +44,14 @@ from fxdelay.learning.imitators import (
 @dataclass(frozen=True)
 class DIDAConfig:
     """DIDA's settings. ``params`` are the imitator's own (its registry class's
-    ``Params``); left out, that class's defaults."""
+    ``Params``); left out, that class's defaults. The imitator is Extra Trees, the
+    paper's choice and the one the user asked for; ``"xgboost"`` is the boosted
+    alternative."""
 
     iterations: int = 30
     beta: str = "paper"  # "paper" (1, 0, 0, ...), "linear" (1 -> 0), "exponential"
     beta_decay: float = 0.5  # for "exponential": beta_i = decay ** (i - 1)
-    imitator: str = "xgboost"
+    imitator: str = "extra-trees"
     params: object = None
 
     def __post_init__(self) -> None:

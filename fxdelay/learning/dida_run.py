@@ -47,6 +47,7 @@ from fxdelay.learning.dida import (
 )
 from fxdelay.learning.expert import Expert, ExpertConfig
 from fxdelay.learning.imitators import imitator_class, load_imitator, params_from_json
+from fxdelay.market.label_worlds import check_trainable
 from fxdelay.market.market import Market
 
 
@@ -56,6 +57,12 @@ class DIDARunConfig:
     dida: DIDAConfig
     delay_s: float
     seed: int
+    # the price the expert's labelled state sees at the fill instant
+    # (fxdelay.market.label_worlds); DIDA's inputs are the bar-close state in every world
+    label_world: str = "bars"
+
+    def __post_init__(self) -> None:
+        check_trainable(self.label_world)
 
     def key(self) -> dict:
         d = {
@@ -64,6 +71,8 @@ class DIDARunConfig:
             "delay_s": self.delay_s,
             "seed": self.seed,
         }
+        if self.label_world != "bars":  # runs from before label worlds keep their folders
+            d["label_world"] = self.label_world
         d["dida"]["params"].pop("threads", None)  # threads change speed, not the model
         return d
 
@@ -203,8 +212,10 @@ def find_dida_runs(root: Path, config: DIDARunConfig) -> dict[str, DIDARun]:
         try:
             key = read_json(man_path)["key"]
             d = key["dida"]
-            same = all(key.get(k) == want[k] for k in ("expert", "delay_s", "seed")) and all(
-                d.get(k) == want["dida"][k] for k in ("iterations", "beta", "beta_decay")
+            same = (
+                all(key.get(k) == want[k] for k in ("expert", "delay_s", "seed"))
+                and key.get("label_world") == want.get("label_world")
+                and all(d.get(k) == want["dida"][k] for k in ("iterations", "beta", "beta_decay"))
             )
             if not same:
                 continue
@@ -216,7 +227,9 @@ def find_dida_runs(root: Path, config: DIDARunConfig) -> dict[str, DIDARun]:
                 imitator=name,
                 params=params_from_json(name, d["params"]),
             )
-            cfg = DIDARunConfig(config.expert, dida, config.delay_s, config.seed)
+            cfg = DIDARunConfig(
+                config.expert, dida, config.delay_s, config.seed, config.label_world
+            )
             run = read_dida_run(cfg, man_path.parent)
         except (ModelError, KeyError, TypeError, ValueError, ConfigError):
             continue  # a damaged or foreign run is simply not shown
@@ -312,9 +325,11 @@ def train_dida_run(
     say = progress or (lambda _m: None)
     delay = config.delay_s
     n_pending = train.config.with_delay(delay).n_pending
-    labels = expand_to_histories(expert.label_table(train, delay), n_pending)
-    # the expert's labels on the validation year: the held-out agreement of each iteration
-    val_labels = expand_to_histories(expert.label_table(validation, delay), n_pending)
+    world = config.label_world
+    labels = expand_to_histories(expert.label_table(train, delay, world), n_pending)
+    # the expert's labels on the validation year (same world): each iteration's held-out
+    # agreement; selection is on the validation *return*, which fills honestly
+    val_labels = expand_to_histories(expert.label_table(validation, delay, world), n_pending)
     cls = imitator_class(config.dida.imitator)
     markets = {validation.years[0]: validation, **{m.years[0]: m for m in others}}
     feats = {y: m.agent_features() for y, m in markets.items()}

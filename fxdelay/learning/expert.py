@@ -20,7 +20,7 @@ import numpy as np
 import xgboost as xgb
 
 from fxdelay.backtest.engine import run_backtest
-from fxdelay.common.errors import ModelError
+from fxdelay.common.errors import ConfigError, ModelError
 from fxdelay.common.integrity import (
     DamagedFileError,
     check_file,
@@ -53,16 +53,32 @@ class ExpertConfig:
     fqi: FQIConfig = field(default_factory=FQIConfig)
     train_years: tuple[int, ...] = (2016, 2017)
     validation_year: int = 2018
+    # 0: the undelayed expert (fills at the decision). > 0: *delayed FQI*
+    # (fxdelay.learning.delayed_fqi): the same FQI on the same bar-close states, its
+    # rewards paid at the fills ``fill_delay_s`` later under the market's price model,
+    # and its iteration chosen on the validation year under that delay
+    fill_delay_s: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.fill_delay_s < 60.0:
+            raise ConfigError(
+                f"delayed FQI needs a delay in [0, 60) s (the order fills before the next "
+                f"decision), got {self.fill_delay_s:g}"
+            )
 
     def key(self) -> dict:
-        """The parts that change the trained model (the delay does not)."""
+        """The parts that change the trained model (the market's delay does not; the
+        fill delay of a delayed FQI does)."""
         d = to_jsonable(self)
         d["market"].pop("delay_s", None)
         d["fqi"]["xgb"].pop("nthread", None)
+        if not self.fill_delay_s:  # experts from before delayed FQI keep their folders
+            d.pop("fill_delay_s", None)
         return d
 
     def folder_name(self) -> str:
-        return f"expert-{config_hash(self.key())}"
+        kind = "delayed-fqi" if self.fill_delay_s else "expert"
+        return f"{kind}-{config_hash(self.key())}"
 
 
 class Expert:
@@ -94,12 +110,18 @@ class Expert:
         _, cost = market.returns_and_costs(0.0)
         return self.model.greedy_table(market.agent_features(), cost[:, :-1])
 
-    def label_table(self, market: Market, delay_s: float | None = None) -> np.ndarray:
+    def label_table(
+        self, market: Market, delay_s: float | None = None, world: str = "bars"
+    ) -> np.ndarray:
         """``(D, N, 3)`` the expert's action on the undelayed state at each fill instant,
-        ``D_j + delay``: DIDA's labels (what the expert would do there, known in hindsight)."""
+        ``D_j + delay``: DIDA's labels (what the expert would do there, known in
+        hindsight), with that state priced by label world ``world``
+        (:mod:`fxdelay.market.label_worlds`; a bridge path is drawn from this expert's
+        seed unless the name gives one)."""
         delay = market.config.delay_s if delay_s is None else delay_s
         _, cost = market.returns_and_costs(delay)
-        return self.model.greedy_table(market.undelayed_features(delay), cost[:, :-1])
+        feats = market.label_features(delay, world, seed=self.seed)
+        return self.model.greedy_table(feats, cost[:, :-1])
 
 
 def _booster_name(k: int, ai: int) -> str:
@@ -189,15 +211,16 @@ def train_expert(
     files: dict[str, dict] = {}
     if start is not None:
         files = read_json(ckpt / _PROGRESS)["files"]
-    ret, cost = train.returns_and_costs(0.0)
-    _, vcost = validation.returns_and_costs(0.0)
+    fill = config.fill_delay_s  # 0 s: the undelayed expert; > 0: delayed FQI
+    ret, cost = train.returns_and_costs(fill)
+    _, vcost = validation.returns_and_costs(0.0)  # decisions price the trade at the bar close
     vfeat = validation.agent_features()
     started = time.perf_counter()
     offset = float(history[-1]["elapsed_s"]) if history else 0.0
 
     def score(k: int, model: QModel) -> float:
         table = model.greedy_table(vfeat, vcost[:, :-1])
-        res = run_backtest(validation, table, delay_s=0.0, name=f"fqi-{k}")
+        res = run_backtest(validation, table, delay_s=fill, name=f"fqi-{k}")
         row = {
             "iteration": k,
             "validation_return_pct": float(res.stats["Return [%]"]),
@@ -252,6 +275,7 @@ def _config_from_json(d: dict) -> ExpertConfig:
         fqi=FQIConfig(**fqi),
         train_years=tuple(d["train_years"]),
         validation_year=int(d["validation_year"]),
+        fill_delay_s=float(d.get("fill_delay_s", 0.0)),
     )
 
 

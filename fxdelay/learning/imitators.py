@@ -272,15 +272,20 @@ class ExtraTreesParams:
     replacement): a fraction of the buffer (float), or a count (int, at most the
     buffer), which keeps a tree's size and time flat while the buffer grows.
     :meth:`paper` is the paper's setting; the defaults are this project's measured
-    choice (README).
+    choice (README). 20 trees on bootstraps of 30,000 rows (issue 18; before: 30 trees
+    on 50,000) halve an iteration's CPU time: a fully grown extra tree on these
+    heavy-tailed returns is about 28 levels deep whatever its rows, so fitting and
+    tabulating cost rows x depth x trees, and fewer, slightly larger trees keep the
+    held-out agreement and the 2018 validation return within their noise
+    (``benchmarks/bench_learning.py``, docs/results/bench/learning.json).
     """
 
-    n_estimators: int = 30
+    n_estimators: int = 20
     min_samples_split: int = 20
     min_samples_leaf: int = 1
     max_features: str | float | int = 1.0
     max_depth: int | None = None
-    max_samples: float | int | None = 50_000
+    max_samples: float | int | None = 30_000
     per_history: bool = True
     threads: int = 2
 

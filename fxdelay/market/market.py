@@ -103,11 +103,15 @@ class Market:
     # -- features ----------------------------------------------------------------------
     def _window_features(self, offset_s: float) -> np.ndarray:
         key = ("feat", round(offset_s, 9))
-        if key in self._cache:
-            return self._cache[key]
+        if key not in self._cache:
+            self._cache[key] = self._features_of(self._series(offset_s, "known"))
+        return self._cache[key]
+
+    def _features_of(self, series: np.ndarray) -> np.ndarray:
+        """The state at every decision from a bid ``series`` sampled at ``minute + offset``
+        (``series[m]`` is the price at grid minute ``m`` plus the offset)."""
         cfg = self.config
         k = cfg.window
-        series = self._series(offset_s, "known")
         diff = np.empty_like(series)
         diff[0] = 0.0
         np.subtract(series[1:], series[:-1], out=diff[1:])
@@ -125,9 +129,7 @@ class Market:
             parts += [(cs[end + 1] - cs[end + 1 - m])[..., None] for m in cfg.returns_minutes]
         tod = (cfg.session_start_min + np.arange(n)) / 60.0
         parts.append(np.broadcast_to(tod[None, :, None], (d, n, 1)))
-        feats = np.concatenate(parts, axis=-1, dtype=np.float32)
-        self._cache[key] = feats
-        return feats
+        return np.concatenate(parts, axis=-1, dtype=np.float32)
 
     def agent_features(self) -> np.ndarray:
         """``(D, N, F)`` what the delayed agent knows at the bar close ``D_j``: the state
@@ -141,6 +143,25 @@ class Market:
         intra-bar model says are known there (the bar's open with minute bars, the
         exact price with finer data). DIDA's labels are the expert's actions on it."""
         return self._window_features(self.config.delay_s if offset_s is None else offset_s)
+
+    def label_features(
+        self, offset_s: float | None = None, world: str = "bars", seed: int = 0
+    ) -> np.ndarray:
+        """``(D, N, F)`` the state DIDA's expert labels at ``D_j + offset`` (the fill
+        instant by default) in label world ``world`` (see
+        :mod:`fxdelay.market.label_worlds`; ``seed`` is the bridge path's unless the
+        name gives one). ``"bars"`` is :meth:`undelayed_features`. Only labels read
+        this: DIDA's inputs are :meth:`agent_features` in every world."""
+        from fxdelay.market.label_worlds import parse_label_world
+
+        offset = self.config.delay_s if offset_s is None else offset_s
+        spec, path_seed = parse_label_world(world, seed)
+        if spec.name == "bars":
+            return self.undelayed_features(offset)
+        key = ("label", spec.name, path_seed, round(offset, 9))
+        if key not in self._cache:
+            self._cache[key] = self._features_of(spec.series(self, offset, path_seed))
+        return self._cache[key]
 
     def feature_names(self) -> list[str]:
         cfg = self.config
