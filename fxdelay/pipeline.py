@@ -24,6 +24,7 @@ from fxdelay.backtest.uncertainty import BootstrapConfig
 from fxdelay.common.errors import ConfigError, ModelError
 from fxdelay.common.paths import reports_dir
 from fxdelay.common.stage import load_or_build
+from fxdelay.learning.delayed_fqi import delayed_fqi_config
 from fxdelay.learning.dida import DIDAConfig
 from fxdelay.learning.dida_run import (
     DIDARun,
@@ -193,6 +194,44 @@ class Pipeline:
         )
         self._experts[seed] = expert
         return expert
+
+    def delayed_fqi(
+        self,
+        seed: int,
+        delay_s: float | None = None,
+        price_model: str = "linear",
+        fqi: FQIConfig | None = None,
+    ) -> Expert:
+        """Delayed FQI of ``seed`` (:mod:`fxdelay.learning.delayed_fqi`): FQI on the
+        bar-close states, rewards paid at the fills ``delay_s`` later under
+        ``price_model``, its iteration chosen on the validation year under the same fills;
+        the expert's FQI settings unless ``fqi`` (e.g. from the 2018 search) is given.
+        Reused when whole, rebuilt when damaged, trained when missing."""
+        delay = self.config.market.delay_s if delay_s is None else float(delay_s)
+        cfg = delayed_fqi_config(self.config.expert, delay, price_model, fqi)
+        tag = f"delayed FQI seed {seed} delay {delay:g}s ({price_model} fills)"
+
+        def build() -> Expert:
+            self.say(
+                f"{tag}: training on {list(cfg.train_years)}, selecting on {cfg.validation_year}"
+            )
+            return train_expert(
+                cfg,
+                seed,
+                self.market(cfg.train_years, price_model=price_model, train=True),
+                self.market(cfg.validation_year, price_model=price_model, train=True),
+                self.root,
+                progress=self.say,
+            )
+
+        def load(f: Path, man: dict) -> Expert:
+            model = load_expert(f, expect=cfg, manifest=man)
+            self.say(f"{tag}: reusing {f} (iteration {model.iteration})")
+            return model
+
+        return load_or_build(
+            expert_dir(self.root, cfg, seed), what=tag, load=load, build=build, say=self.say
+        )
 
     def dida(
         self, seed: int, delay_s: float | None = None, retrain: bool = False, full: bool = False

@@ -136,7 +136,7 @@ def test_delayed_fqi_is_stored_apart_and_selected_under_the_delay(trained):
 
 def test_delayed_fqi_refusals():
     base = ExpertConfig()
-    with pytest.raises(ConfigError, match="0 < delay < 60"):
-        delayed_fqi_config(base, 60.0)
-    with pytest.raises(ConfigError, match=r"\[0, 60\)"):
+    with pytest.raises(ConfigError, match="0 < delay <= 60"):
+        delayed_fqi_config(base, 61.0)
+    with pytest.raises(ConfigError, match=r"\[0, 60\]"):
         dataclasses.replace(base, fill_delay_s=75.0)

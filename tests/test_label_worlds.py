@@ -213,3 +213,47 @@ def test_line_world_leaks_into_labels_only(tmp_path, monkeypatch):
     ret_b, _ = redrawn.returns_and_costs(10.0)
     np.testing.assert_array_equal(ret_a[-1, : known - 2], ret_b[-1, : known - 2])
     assert not np.array_equal(ret_a[-1], ret_b[-1])  # the redrawn bars do move the fills
+
+
+class MeanReversion(QModel):
+    """``Q~(s, a) = a * (0.3 * 5-min change - 1-min change)`` in bp: a fixed rule of the
+    shape the FQI expert learns (minute-scale mean reversion)."""
+
+    def __init__(self) -> None:
+        self.reward_scale = 1e4
+        self.boosters = []
+
+    def q_tilde(self, features):
+        f = features.astype(np.float64)
+        score = 0.3 * f[..., 3] - f[..., 0]  # ret_5m, ret_1m (returns state)
+        return score[..., None] * np.array([-1.0, 0.0, 1.0]) * 0.1
+
+
+def test_bars_world_labels_are_the_naive_actions_except_where_the_gap_flips_them(eurusd_store):
+    """On real 2019 bars, the expert's label (its action on the state at D_j + 10 s in the
+    bars world) equals its naive action (on the state at D_j) wherever the two states are
+    equal, and differs only on the few decisions where the close-to-open gap moves a
+    feature across the rule's threshold."""
+    m = build_market(MarketConfig(), 2019, data_dir=eurusd_store)
+    assert m.feature_names()[0] == "ret_1m" and m.feature_names()[3] == "ret_5m"
+    expert = Expert(MeanReversion(), ExpertConfig(market=m.config), seed=0, iteration=1)
+    naive = expert.table(m)
+    labels = expert.label_table(m, 10.0, "bars")
+    gap = np.abs(m.label_features(10.0, "bars") - m.agent_features())[..., :-1]
+    same = np.all(gap == 0, axis=-1)
+    assert same.any() and not same.all()
+    np.testing.assert_array_equal(labels[same], naive[same])
+    flips = labels != naive
+    assert 0 < flips.mean() < 0.05  # a gap of ~0.1 pip against features of 0.9-6.6 pips
+    # a flip needs the rule's score to cross one of its thresholds, a = +-1 against flat
+    # at 0.1 * score = -+cost (in bp), between the agent's state and the labelled state
+    score = lambda f: 0.3 * f[..., 3].astype(np.float64) - f[..., 0]  # noqa: E731
+    s_agent, s_label = score(m.agent_features()), score(m.label_features(10.0, "bars"))
+    lo, hi = np.minimum(s_agent, s_label), np.maximum(s_agent, s_label)
+    cost = m.returns_and_costs(0.0)[1][:, :-1] * 1e4 / 0.1
+    tol = 1e-3 * cost  # the label prices the trade at the fill, the naive action at the close
+    crossed = ((lo <= cost + tol) & (hi >= cost - tol)) | (
+        (lo <= -cost + tol) & (hi >= -cost - tol)
+    )
+    assert crossed[flips.any(axis=-1)].all()
+    assert 0.05 < float(gap.mean()) < 0.2  # the measured ~0.106 pip per feature

@@ -127,3 +127,26 @@ def test_sweep_rows_get_intervals_per_delay():
     assert len(t) == 6 and set(t["seed"]) == {"0", "1", "mean"}
     assert (t["naive_ci_low"] <= t["naive_return_pct"]).all()
     assert (t["dida_minus_naive_p"].between(0, 1)).all()
+
+
+def test_term_sentences_say_no_detectable_difference_and_set_recovery_beside_the_cost():
+    from fxdelay.backtest.compare import term_sentence
+    from fxdelay.backtest.uncertainty import Interval
+
+    cost = Interval(0.84, 0.30, 1.43, 0.002)
+
+    def one(name, est, lo, hi, p):
+        return term_sentence(
+            name, {"seed0": Interval(est, lo, hi, p), "mean": Interval(est, lo, hi, p)}, (0,), cost
+        )
+
+    wide = one("adaptation_effect", -0.89, -3.15, 1.48, 0.45)
+    assert "no detectable difference (interval [-3.15, +1.48]" in wide
+    assert "still includes the full delay cost (+0.84)" in wide and "does not" not in wide
+    below = one("dida_minus_naive", -1.9, -3.5, 0.2, 0.08)
+    assert "no detectable difference" in below
+    assert "does not win back the full delay cost (+0.84): the interval lies below it" in below
+    above = one("dfqi_minus_naive", 1.6, 1.0, 2.2, 0.001)
+    assert "more than noise (p = 0.001)" in above and "lies above the full delay cost" in above
+    # a term that does not measure recovery is not set beside the cost
+    assert "delay cost (+0.84)" not in one("imitation_effect", 0.1, -1.0, 1.2, 0.8)

@@ -17,8 +17,22 @@ which divided a margin of several points by a delay cost of a third of a point:
 - (c) ``adaptation_effect`` = DIDA at the delay - imitator0 at the delay: what
   learning under the delay adds, i.e. latency actually won back.
 
-(b) + (c) is DIDA - naive exactly. Each term gets a paired day-block interval and
-p-value per seed and for the seed-mean, and its mean +- std over seeds.
+(b) + (c) is DIDA - naive exactly. A learner that optimises the delayed fills directly
+(``dfqi``: delayed FQI, :mod:`fxdelay.learning.delayed_fqi`) adds
+
+- (d) ``dfqi_minus_naive`` = delayed FQI - naive expert: latency won back by learning
+  under the delay instead of imitating;
+- ``dida_minus_dfqi`` = DIDA - delayed FQI.
+
+Each term gets a paired day-block interval and p-value per seed and for the
+seed-mean, and its mean +- std over seeds. A term absent from the policies (no
+``dfqi`` or no ``imitator0``) is simply not computed.
+
+Wording (:meth:`YearComparison.sentences`): an interval that includes zero is "no
+detectable difference (interval [...])", never "does not"; for the terms that measure
+latency won back, the sentence also says whether the interval still includes the full
+delay cost (a), and "does not win back the full delay cost" is said only when the
+interval's upper end lies below it.
 """
 
 from __future__ import annotations
@@ -38,7 +52,7 @@ from fxdelay.backtest.uncertainty import (
     seed_average,
 )
 
-KINDS = ("expert", "naive", "dida", "imitator0")
+KINDS = ("expert", "naive", "dida", "imitator0", "dfqi")
 
 # name -> (minuend kind, subtrahend kind, label)
 TERMS: dict[str, tuple[str, str, str]] = {
@@ -47,7 +61,11 @@ TERMS: dict[str, tuple[str, str, str]] = {
     "delay_cost": ("expert", "naive", "(a) delay cost: expert 0 s - naive expert"),
     "imitation_effect": ("imitator0", "naive", "(b) imitation effect: imitator@0 s - naive"),
     "adaptation_effect": ("dida", "imitator0", "(c) delay adaptation: DIDA - imitator@0 s"),
+    "dfqi_minus_naive": ("dfqi", "naive", "(d) learning under the delay: delayed FQI - naive"),
+    "dida_minus_dfqi": ("dida", "dfqi", "DIDA - delayed FQI"),
 }
+# the terms that measure latency won back: their sentences set the interval beside (a)
+RECOVERY = ("dida_minus_naive", "adaptation_effect", "dfqi_minus_naive")
 
 
 @dataclass
@@ -96,19 +114,9 @@ class YearComparison:
             "two-sided paired bootstrap p-values on the same days. 'Mean' is the seed-averaged "
             "policy (day noise); ± is the standard deviation over seeds."
         ]
+        cost = self.terms.get("delay_cost", {}).get("mean")
         for name, by in self.terms.items():
-            label = TERMS[name][2]
-            m = by["mean"]
-            n_sig = sum(by[f"seed{s}"].p_value < alpha for s in self.seeds)
-            verdict = (
-                f"significant at {alpha:.0%} (p = {m.p_value:.3f})"
-                if m.p_value < alpha
-                else f"not distinguishable from noise (p = {m.p_value:.3f})"
-            )
-            out.append(
-                f"{label}: {m.text()} points for the seed-averaged policies, {verdict}; "
-                f"significant for {n_sig} of {len(self.seeds)} seeds on its own."
-            )
+            out.append(term_sentence(name, by, self.seeds, cost, alpha))
         return out
 
     def to_dict(self) -> dict:
@@ -126,6 +134,40 @@ class YearComparison:
             "terms": {t: {k: v.as_dict() for k, v in by.items()} for t, by in self.terms.items()},
             "seed_mean_std": {k: {"mean": m, "std": s} for k, (m, s) in self.seed_spread.items()},
         }
+
+
+def term_sentence(
+    name: str,
+    by: Mapping[str, Interval],
+    seeds: Sequence[int],
+    cost: Interval | None = None,
+    alpha: float = 0.05,
+) -> str:
+    """One term in plain words. An interval with zero inside is "no detectable
+    difference (interval [...])"; a term measuring latency won back is set beside the
+    delay cost ``cost`` (term (a)): whether its interval still includes all of it, and
+    "does not win back the full delay cost" only when it lies below it."""
+    label = TERMS[name][2]
+    m = by["mean"]
+    n_sig = sum(by[f"seed{s}"].p_value < alpha for s in seeds)
+    interval = f"[{m.low:+.2f}, {m.high:+.2f}]"
+    if m.excludes_zero and m.p_value < alpha:
+        verdict = f"{m.estimate:+.2f} {interval} points, more than noise (p = {m.p_value:.3f})"
+    else:
+        verdict = (
+            f"{m.estimate:+.2f} points, no detectable difference (interval {interval}, "
+            f"p = {m.p_value:.3f})"
+        )
+    text = f"{label}: {verdict} for the seed-averaged policies"
+    if name in RECOVERY and cost is not None:
+        full = f"the full delay cost ({cost.estimate:+.2f})"
+        if m.high < cost.estimate:
+            text += f"; it does not win back {full}: the interval lies below it"
+        elif m.low <= cost.estimate <= m.high:
+            text += f"; the interval still includes {full}"
+        else:
+            text += f"; the interval lies above {full}"
+    return text + f"; more than noise for {n_sig} of {len(seeds)} seeds on its own."
 
 
 def compare_year(
@@ -197,4 +239,12 @@ def sweep_intervals(rows: Sequence[dict], config: BootstrapConfig | None = None)
     return pd.DataFrame(out)
 
 
-__all__ = ["KINDS", "TERMS", "YearComparison", "compare_year", "sweep_intervals"]
+__all__ = [
+    "KINDS",
+    "RECOVERY",
+    "TERMS",
+    "YearComparison",
+    "compare_year",
+    "sweep_intervals",
+    "term_sentence",
+]

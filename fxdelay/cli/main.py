@@ -21,7 +21,8 @@ _COMMANDS = ("data", "expert", "dida", "backtest", "report", "control")
 
 DESCRIPTION = """\
 fxdelay measures what a 10-second execution delay costs a learned EUR-USD trading
-policy, and how much Delayed Imitation (DIDA) wins back.
+policy, and whether learning under the delay (Delayed Imitation, DIDA; delayed FQI)
+recovers any of it.
 
 Pipeline: `data import` real minute bars -> `expert train` (FQI + XGBoost, undelayed)
 -> `dida train` (imitation under the delay) -> `backtest --year 2019`

@@ -9,8 +9,8 @@ fills a sixth of the way into the next bar, the calibrated model about 0.21 of i
 
 **The problem.** The delayed agent decides at the bar close ``D_j`` on what it knows
 there: the market features ``s_j`` (``Market.agent_features``) and the actions still
-pending. With ``delta < 60 s`` the order of ``D_{j-1}`` filled at ``D_{j-1} + delta``,
-before ``D_j``, so nothing is pending: the augmented state is ``(s_j, pos)`` with
+pending. With ``delta <= 60 s`` the order of ``D_{j-1}`` filled at ``D_{j-1} + delta``,
+by ``D_j``, so nothing is pending: the augmented state is ``(s_j, pos)`` with
 ``pos = a_{j-1}``, the position held. Holding ``a_j`` from its fill at
 ``D_j + delta`` to the next fill at ``D_{j+1} + delta`` pays
 
@@ -20,7 +20,7 @@ before ``D_j``, so nothing is pending: the augmented state is ``(s_j, pos)`` wit
 engine's reward under the delay (``run_backtest(..., delay_s=delta)``).
 
 **The split still holds.** The price does not depend on the agent's orders, and with
-``delta < 60 s`` the next state's position is ``a_j`` whatever ``pos`` was, so
+``delta <= 60 s`` the next state's position is ``a_j`` whatever ``pos`` was, so
 
     Q(s_j, pos, a) = E[a ret^d_j | s_j] + gamma E[V(s_{j+1}, a) | s_j] - |a - pos| E[c^d_j | s_j]
                    = Q~(s_j, a) - |a - pos| cost(s_j):
@@ -60,9 +60,9 @@ def delayed_fqi_config(
     """The delayed FQI beside ``expert``: the same market, years and (unless ``fqi`` is
     given, e.g. from the 2018 search) FQI settings, rewards paid ``delay_s`` after each
     decision under ``price_model``."""
-    if not 0 < delay_s < 60:
+    if not 0 < delay_s <= 60:
         raise ConfigError(
-            f"delayed FQI needs 0 < delay < 60 s (the order fills before the next decision), "
+            f"delayed FQI needs 0 < delay <= 60 s (the order fills by the next decision), "
             f"got {delay_s:g}"
         )
     market = dataclasses.replace(expert.market, price_model=price_model)

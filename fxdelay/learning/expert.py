@@ -55,9 +55,9 @@ class ExpertConfig:
     fill_delay_s: float = 0.0
 
     def __post_init__(self) -> None:
-        if not 0.0 <= self.fill_delay_s < 60.0:
+        if not 0.0 <= self.fill_delay_s <= 60.0:
             raise ConfigError(
-                f"delayed FQI needs a delay in [0, 60) s (the order fills before the next "
+                f"delayed FQI needs a delay in [0, 60] s (the order fills by the next "
                 f"decision), got {self.fill_delay_s:g}"
             )
 

@@ -142,9 +142,13 @@ def run_search(
     validation_year: int = 2018,
     data_dir: str | Path | None = None,
     progress: Callable[[str], None] | None = None,
+    fill_delay_s: float = 0.0,
 ) -> pd.DataFrame:
     """Train every (candidate, seed) not yet checkpointed under ``folder``; return every
-    iteration's validation score as a long table."""
+    iteration's validation score as a long table. With ``fill_delay_s`` the candidates
+    are delayed FQI (:mod:`fxdelay.learning.delayed_fqi`): rewards paid at the fills that
+    many seconds after each decision under the base market's price model, and scored
+    on the validation year under that delay."""
     say = progress or (lambda _m: None)
     base_market = market or MarketConfig()
     base_fqi = fqi or FQIConfig()
@@ -171,14 +175,18 @@ def run_search(
             train = get_market(mcfg, train_years)
             val = get_market(mcfg, (validation_year,))
             t0 = time.perf_counter()
-            rows = _score_run(train, val, fcfg, seed)
+            rows = _score_run(train, val, fcfg, seed, fill_delay_s)
             write_json_atomic(
                 path,
                 {
                     "candidate": dataclasses.asdict(cand),
                     "name": cand.name,
                     "seed": seed,
-                    "key": config_hash({"market": mcfg, "fqi": fcfg}),
+                    "key": config_hash(
+                        {"market": mcfg, "fqi": fcfg}
+                        | ({"fill_delay_s": fill_delay_s} if fill_delay_s else {})
+                    ),
+                    "fill_delay_s": fill_delay_s,
                     "scores": rows,
                     "train_seconds": round(time.perf_counter() - t0, 1),
                 },
@@ -198,14 +206,18 @@ def run_search(
         seeds=list(seeds),
         train_years=list(train_years),
         validation_year=validation_year,
+        fill_delay_s=fill_delay_s,
         score=f"mean validation return over seeds and the last {PLATEAU} iterations",
     )
     return load_search(folder)
 
 
-def _score_run(train: Market, val: Market, fcfg: FQIConfig, seed: int) -> list[dict]:
-    """Train one FQI run; every iteration's undelayed validation return."""
-    ret, cost = train.returns_and_costs(0.0)
+def _score_run(
+    train: Market, val: Market, fcfg: FQIConfig, seed: int, fill_delay_s: float = 0.0
+) -> list[dict]:
+    """Train one FQI run; every iteration's validation return (undelayed, or under the
+    delayed fills of a delayed FQI)."""
+    ret, cost = train.returns_and_costs(fill_delay_s)
     _, vcost = val.returns_and_costs(0.0)
     vfeat = val.agent_features()
     rows: list[dict] = []
@@ -213,7 +225,7 @@ def _score_run(train: Market, val: Market, fcfg: FQIConfig, seed: int) -> list[d
 
     def score(k: int, model: QModel) -> float:
         table = model.greedy_table(vfeat, vcost[:, :-1])
-        res = run_backtest(val, table, delay_s=0.0)
+        res = run_backtest(val, table, delay_s=fill_delay_s)
         rows.append(
             {
                 "iteration": k,

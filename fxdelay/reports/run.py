@@ -116,7 +116,7 @@ def _html(
         "table{border-collapse:collapse;font-size:12px;margin:1em 0}td,th{border:1px solid #ccc;padding:3px 6px;text-align:right}"
         "img{max-width:100%;margin:0.5em 0}.grid{display:grid;grid-template-columns:1fr 1fr;gap:8px}"
         "code{background:#f4f4f4;padding:1px 3px}</style></head><body>",
-        f"<h1>{cfg.market.symbol} {yr.year}: what a {cfg.market.delay_s:g}-second delay costs, and what DIDA wins back</h1>",
+        f"<h1>{cfg.market.symbol} {yr.year}: what a {cfg.market.delay_s:g}-second delay costs, and whether learning under it recovers any</h1>",
         f"<p>Session {cfg.market.session_start}-{cfg.market.session_end} UTC, spread {cfg.market.spread} "
         f"(price units), {yr.market.n_days} trading days ({yr.market.days[0].date()} to {yr.market.days[-1].date()}). "
         f"Experts: FQI + XGBoost trained on {list(cfg.train_years)}, iteration chosen on {cfg.validation_year}; "
