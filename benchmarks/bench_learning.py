@@ -82,7 +82,7 @@ def case_dida(which: str, iterations: int, seed: int = 0) -> dict:
     import dataclasses
 
     from fxdelay.backtest.engine import run_backtest
-    from fxdelay.learning.dida import DIDAConfig, imitation_agreement, run_dida
+    from fxdelay.learning.dida import DIDA, DIDAConfig, imitation_agreement
     from fxdelay.learning.imitators import ExtraTreesParams
     from fxdelay.pipeline import Pipeline, RunConfig
 
@@ -105,7 +105,8 @@ def case_dida(which: str, iterations: int, seed: int = 0) -> dict:
     daily = {}
     clock = [time.perf_counter(), time.process_time()]
 
-    def cb(it, tables):
+    def record(it):
+        tables = it.tables
         wall, cpu = time.perf_counter() - clock[0], time.process_time() - clock[1]
         with tempfile.TemporaryDirectory() as d:
             it.model.save(Path(d))
@@ -128,15 +129,9 @@ def case_dida(which: str, iterations: int, seed: int = 0) -> dict:
         )
         clock[0], clock[1] = time.perf_counter(), time.process_time()
 
-    run_dida(
-        train.agent_features(),
-        labels,
-        cfg.dida,
-        1,
-        seed=seed,
-        on_iteration=cb,
-        extra={"val": val.agent_features(), "test": test.agent_features()},
-    )
+    extra = {"val": val.agent_features(), "test": test.agent_features()}
+    for it in DIDA(train.agent_features(), labels, cfg.dida, 1, seed=seed, extra=extra):
+        record(it)
     return {
         "config": cfg.dida.describe(),
         "params": dataclasses.asdict(cfg.dida.params),
