@@ -25,7 +25,7 @@ and every model is a cached stage under ``reports/models/``, so a killed run res
 
 DIDA runs ``ITERATIONS`` iterations here (the product default is 30): on this 2-core
 machine shared by five engineers the study's 40 DIDA runs at 30 iterations would take
-hours; Extra Trees DIDA's 2018 validation stops improving after iteration 2-4
+hours; Extra Trees DIDA's best 2018 validation came at iterations 2-4 of 5 in the bench
 (docs/results/bench/learning.json), and every run keeps its best iteration on 2018.
 Raw outputs go to ``reports/learning_2019/``; the small result files and a manifest
 (command, commit, configuration, versions) to ``docs/results/learning_2019/``.
@@ -58,18 +58,18 @@ ROOT = Path(__file__).resolve().parent.parent
 RAW = ROOT / "reports" / "learning_2019"
 OUT = ROOT / "docs" / "results" / "learning_2019"
 YEAR, DELAY = 2019, 10.0
-ITERATIONS = 10
+ITERATIONS = 5
 WORLDS = ("bars", "bridge", "line")
 FILLS = ("linear", "calibrated")
 LATENCY = (0.0, 5.0, 10.0, 20.0, 30.0, 60.0)
 TICK_DAYS = ("2019-02-04", "2019-02-05")
-_base = Candidate(state="returns", iterations=6)
-# the expert's chosen setting and one step along each axis the expert's search moved
+_base = Candidate(state="returns", iterations=4)
+# the expert's chosen setting, then the discount and the leaf size one step each (the
+# expert's search also moved the depth; cut for CPU on the shared machine)
 SEARCH = (
     _base,
     dataclasses.replace(_base, gamma=0.5),
     dataclasses.replace(_base, min_child_weight=8000.0),
-    dataclasses.replace(_base, max_depth=2),
 )
 SEARCH_SEEDS = (0, 1)
 
@@ -212,7 +212,7 @@ def stage_search() -> FQIConfig:
         fill_delay_s=DELAY,
         progress=say,
     )
-    summary = summarise(scores, iteration_counts=(4, 6))
+    summary = summarise(scores, iteration_counts=(4,))
     summary.to_csv(RAW / "search_dfqi_summary.csv", index=False)
     scores.to_csv(RAW / "search_dfqi_scores.csv", index=False)
     return chosen_fqi(summary)
