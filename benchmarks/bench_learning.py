@@ -28,6 +28,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from timing import RESULTS, write_result
 
 
 def _markets(state: str | None = None):
@@ -142,34 +143,6 @@ def case_dida(which: str, iterations: int, seed: int = 0) -> dict:
     }
 
 
-def _machine() -> dict:
-    import os
-    import platform
-
-    from fxdelay.common.manifest import library_versions
-
-    model = ""
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                model = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return {
-        "cpus": os.cpu_count(),
-        "cpu_model": model,
-        "platform": platform.platform(),
-        "load_average": list(os.getloadavg()),
-        "versions": library_versions(),
-    }
-
-
-def _commit() -> str:
-    res = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True)
-    return res.stdout.strip()
-
-
 def compare_extra_trees(results: dict) -> dict | None:
     """The default Extra Trees against their settings before issue 18, per seed: wall
     and CPU seconds per iteration, and the differences in held-out agreement and 2018
@@ -223,7 +196,7 @@ CASES = {
     "dida-extra-trees-before-seed1": lambda: case_dida("extra-trees-before", 5, seed=1),
     "dida-paper": lambda: case_dida("paper", 1),
 }
-OUT = Path(__file__).resolve().parent.parent / "docs" / "results" / "bench" / "learning.json"
+OUT = RESULTS / "learning.json"
 
 
 def run_case(name: str) -> None:
@@ -234,7 +207,6 @@ def run_case(name: str) -> None:
 
 def main() -> None:
     names = sys.argv[1:] or list(CASES)
-    machine_before = _machine()
     results = {}
     for name in names:
         res = subprocess.run(
@@ -275,23 +247,18 @@ def main() -> None:
                 f"(after - before {v['estimate']:+.2f} [{v['ci_low']:+.2f}, {v['ci_high']:+.2f}], "
                 f"p = {v['p_value']:.2f})"
             )
-    OUT.parent.mkdir(parents=True, exist_ok=True)
-    previous = json.loads(OUT.read_text()) if OUT.exists() else {}
-    cases = {**previous.get("cases", {}), **results}
-    for res in cases.values():  # the daily series served the intervals; too long to keep
+    if not results:
+        return
+    # the cases not rerun keep their figures (each says its own command in "measured_by")
+    previous = json.loads(OUT.read_text()).get("figures", {}) if OUT.exists() else {}
+    command = "python benchmarks/bench_learning.py " + " ".join(sys.argv[1:])
+    for res in results.values():  # the daily series served the intervals; too long to keep
         res.pop("validation_daily", None)
-    doc = {
-        "command": "python benchmarks/bench_learning.py " + " ".join(sys.argv[1:]),
-        "commit": _commit(),
-        "machine_before": machine_before,
-        "machine_after": _machine(),
-        "note": "wall seconds depend on what else runs on the 2-core machine (see the load "
-        "averages); CPU seconds (this process, all threads) less so",
-        "cases": cases,
-        "extra_trees_before_after": comparison or previous.get("extra_trees_before_after"),
-    }
-    OUT.write_text(json.dumps(doc, indent=2, sort_keys=True) + "\n")
-    print(f"wrote {OUT}")
+        res["measured_by"] = command
+    figures = {**previous, **results}
+    if comparison:
+        figures["extra_trees_before_after"] = comparison
+    write_result("learning", figures)
 
 
 if __name__ == "__main__":
