@@ -53,6 +53,7 @@ from fxdelay.learning.imitators import (
     load_imitator,
     params_from_json,
 )
+from fxdelay.market.label_worlds import check_trainable
 from fxdelay.market.market import Market
 
 Progress = Callable[[str], None]
@@ -64,6 +65,12 @@ class DIDARunConfig:
     dida: DIDAConfig
     delay_s: float
     seed: int
+    # the price the expert's labelled state sees at the fill instant
+    # (fxdelay.market.label_worlds); DIDA's inputs are the bar-close state in every world
+    label_world: str = "bars"
+
+    def __post_init__(self) -> None:
+        check_trainable(self.label_world)
 
     @property
     def n_pending(self) -> int:
@@ -77,6 +84,8 @@ class DIDARunConfig:
             "delay_s": self.delay_s,
             "seed": self.seed,
         }
+        if self.label_world != "bars":  # runs from before label worlds keep their folders
+            d["label_world"] = self.label_world
         d["dida"]["params"].pop("threads", None)  # threads change speed, not the model
         return d
 
@@ -212,8 +221,10 @@ def find_dida_runs(root: Path, config: DIDARunConfig) -> dict[str, DIDARun]:
         try:
             key = read_json(man_path)["key"]
             d = key["dida"]
-            same = all(key.get(k) == want[k] for k in ("expert", "delay_s", "seed")) and all(
-                d.get(k) == want["dida"][k] for k in ("iterations", "beta", "beta_decay")
+            same = (
+                all(key.get(k) == want[k] for k in ("expert", "delay_s", "seed"))
+                and key.get("label_world") == want.get("label_world")
+                and all(d.get(k) == want["dida"][k] for k in ("iterations", "beta", "beta_decay"))
             )
             if not same:
                 continue
@@ -225,7 +236,9 @@ def find_dida_runs(root: Path, config: DIDARunConfig) -> dict[str, DIDARun]:
                 imitator=name,
                 params=params_from_json(name, d["params"]),
             )
-            cfg = DIDARunConfig(config.expert, dida, config.delay_s, config.seed)
+            cfg = DIDARunConfig(
+                config.expert, dida, config.delay_s, config.seed, config.label_world
+            )
             run = read_dida_run(cfg, man_path.parent)
         except (ModelError, KeyError, TypeError, ValueError, ConfigError):
             continue  # a damaged or foreign run is simply not shown
@@ -240,11 +253,14 @@ def dida_labels(expert: Expert, market: Market, config: DIDARunConfig) -> np.nda
     *labelled state*, for every history of previous actions.
 
     The labelled state is the undelayed state at each fill instant ``D_j + delay``: what
-    the expert would do there, known in hindsight (:meth:`Expert.label_table`). This is
-    the one place it is chosen; the training labels and the validation agreement both
-    come from here.
+    the expert would do there, known in hindsight (:meth:`Expert.label_table`), priced
+    by the run's label world (``config.label_world``, :mod:`fxdelay.market.label_worlds`:
+    the bar's open, a bridge path, or the paper's hindsight line). This is the one place
+    it is chosen; the training labels and the validation agreement both come from here.
+    DIDA's inputs are the bar-close states in every world.
     """
-    return expand_to_histories(expert.label_table(market, config.delay_s), config.n_pending)
+    table = expert.label_table(market, config.delay_s, config.label_world)
+    return expand_to_histories(table, config.n_pending)
 
 
 @dataclass
