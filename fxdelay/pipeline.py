@@ -8,8 +8,6 @@ a second run with the same configuration only replays the test year.
 from __future__ import annotations
 
 import dataclasses
-import sys
-import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -23,6 +21,7 @@ from fxdelay.backtest.policies import reference_actions
 from fxdelay.backtest.uncertainty import BootstrapConfig
 from fxdelay.common.errors import ConfigError, ModelError
 from fxdelay.common.paths import reports_dir
+from fxdelay.common.progress import stderr_line
 from fxdelay.common.stage import load_or_build
 from fxdelay.learning.delayed_fqi import delayed_fqi_config
 from fxdelay.learning.dida import DIDAConfig
@@ -39,9 +38,7 @@ from fxdelay.market.config import MarketConfig
 from fxdelay.market.label_worlds import check_trainable
 from fxdelay.market.market import Market, build_market
 
-
-def _stderr(msg: str) -> None:
-    print(f"[{time.strftime('%H:%M:%S')}] {msg}", file=sys.stderr, flush=True)
+_stderr = stderr_line  # timestamped lines on stderr; a bar on a terminal (common.progress)
 
 
 @dataclass(frozen=True)

@@ -34,3 +34,16 @@ def test_environment_forces_the_choice(monkeypatch):
     assert is_terminal(io.StringIO())
     monkeypatch.delenv("FXDELAY_PROGRESS")
     assert not is_terminal(io.StringIO())
+
+
+def test_a_callers_callback_gets_every_line_even_on_a_terminal(monkeypatch):
+    from fxdelay.common.progress import stderr_line
+
+    monkeypatch.setenv("FXDELAY_PROGRESS", "bar")
+    lines = []
+    with Progress(2, "sweep", say=lines.append, stream=io.StringIO()) as p:
+        assert not p.is_bar  # not a stderr printer: plain lines
+        p.step("trial 1")
+    assert lines == ["trial 1"]
+    with Progress(2, "sweep", say=stderr_line, stream=io.StringIO()) as p:
+        assert p.is_bar

@@ -8,11 +8,11 @@ Every experiment command (``expert eval``, ``dida``, ``baseline``, ``delay-sweep
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 from typing import Any
 
 from fxdelay.common.errors import ConfigError
+from fxdelay.common.progress import plain_stderr
 
 HELP = """\
 DIDA on control tasks (Pendulum-v1, HalfCheetah-v5, Swimmer-v5, Walker2d-v5, Reacher-v5,
@@ -282,8 +282,7 @@ def _missing(parser: argparse.ArgumentParser) -> int:
     return 1
 
 
-def _log(msg: str) -> None:
-    print(msg, file=sys.stderr, flush=True)
+_log = plain_stderr  # lines on stderr; a sweep's trials as a bar on a terminal
 
 
 def _threads(args: argparse.Namespace) -> None:

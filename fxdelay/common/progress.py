@@ -17,10 +17,27 @@ from __future__ import annotations
 
 import os
 import sys
+import time
 from collections.abc import Callable
 from typing import TextIO
 
 Say = Callable[[str], None]
+
+
+def stderr_line(msg: str) -> None:
+    """The library's default progress printer: one timestamped line on stderr."""
+    print(f"[{time.strftime('%H:%M:%S')}] {msg}", file=sys.stderr, flush=True)
+
+
+def plain_stderr(msg: str) -> None:
+    """One line on stderr, as printed (the control commands' printer)."""
+    print(msg, file=sys.stderr, flush=True)
+
+
+# A printer flagged this way writes to stderr: on a terminal its steps may become a bar.
+# Any other callback (a test's list.append, a notebook's collector) gets every line.
+stderr_line.is_stderr = True  # type: ignore[attr-defined]
+plain_stderr.is_stderr = True  # type: ignore[attr-defined]
 
 
 def is_terminal(stream: TextIO | None = None) -> bool:
@@ -39,6 +56,10 @@ def is_terminal(stream: TextIO | None = None) -> bool:
 class Progress:
     """``step(line)`` once per finished unit of work: a bar on a terminal, else ``say(line)``.
 
+    The bar replaces the lines only where ``say`` prints to stderr (:func:`stderr_line`,
+    :func:`plain_stderr`) and stderr is a terminal; a caller's own callback always gets
+    every line.
+
     ``total`` may count units already done (a resumed run): pass them as ``initial`` so
     the time-left estimate covers only what is left."""
 
@@ -52,10 +73,12 @@ class Progress:
         stream: TextIO | None = None,
         bar: bool | None = None,
     ) -> None:
-        self.say = say or (lambda line: print(line, file=stream or sys.stderr, flush=True))
+        self.say = say or plain_stderr
         self.desc = desc
         self._bar = None
-        if bar if bar is not None else is_terminal(stream):
+        if bar is None:  # a bar only replaces lines that would have gone to a terminal
+            bar = getattr(self.say, "is_stderr", False) and is_terminal(stream)
+        if bar:
             from tqdm.auto import tqdm
 
             self._bar = tqdm(

@@ -25,6 +25,7 @@ import numpy as np
 
 from fxdelay.common.errors import ConfigError
 from fxdelay.common.manifest import read_json, to_jsonable, write_json_atomic, write_manifest
+from fxdelay.common.progress import Progress
 from fxdelay.control.baselines import BASELINES, BaselineConfig, train_baseline
 from fxdelay.control.dida import DIDA, DIDAConfig
 from fxdelay.control.envs import TaskSpec, eval_seed, is_mujoco, make_delayed_env
@@ -546,17 +547,19 @@ def run_sweep(
             raise ConfigError(f"no finished trials of this sweep under {root / 'trials'}")
     runner = runner or SequentialRunner()
     log(f"{len(jobs)} trials on the {runner.name} runner -> {root}")
+    bar = Progress(len(jobs), "trials", log)
 
     def on_result(job: Job, res: TrialResult) -> None:
         if res.scores:
-            log(
+            bar.step(
                 f"  {job.name}: final {res.final:.1f} after {res.steps[-1]} steps ({res.seconds:.0f}s)"
             )
         else:
             refs = ", ".join(f"{k} {v:.1f}" for k, v in res.references.items())
-            log(f"  {job.name}: {refs}")
+            bar.step(f"  {job.name}: {refs}")
 
-    results = runner.run(jobs, root / "trials", on_result)
+    with bar:
+        results = runner.run(jobs, root / "trials", on_result)
     tasks = aggregate(results)
     write_sweep(
         tasks, root, config=config, seconds=time.perf_counter() - t0, runner=runner.describe()

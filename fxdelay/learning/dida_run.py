@@ -37,6 +37,7 @@ from fxdelay.common.manifest import (
     write_json_atomic,
     write_manifest,
 )
+from fxdelay.common.progress import Progress as ProgressBar
 from fxdelay.learning.dida import (
     DIDA,
     DIDAConfig,
@@ -477,6 +478,12 @@ def train_dida_run(
     )
     val_labels = dida_labels(expert, validation, config)
     started, offset = time.perf_counter(), run.elapsed_s
+    bar = ProgressBar(
+        config.dida.iterations,
+        f"DIDA seed {config.seed} delay {config.delay_s:g}s",
+        say,
+        initial=len(run.scores),
+    )
     for rec in dida:
         run.tables["train"].append(rec.table)
         for y in markets:
@@ -495,7 +502,8 @@ def train_dida_run(
                     run.best.prefix = f"best{rec.iteration:03d}_"
                     run.best.names = rec.model.save(ckpt.folder, run.best.prefix)
         ckpt.save(rec, run)
-        say(_progress_line(config, row))
+        bar.step(_progress_line(config, row))
+    bar.close()
     with staged_dir(final) as tmp:
         for y, tables in run.tables.items():
             np.savez_compressed(tmp / f"tables_{y}.npz", tables=np.stack(tables))

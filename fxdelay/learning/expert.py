@@ -32,6 +32,7 @@ from fxdelay.common.manifest import (
     write_json_atomic,
     write_manifest,
 )
+from fxdelay.common.progress import Progress as ProgressBar
 from fxdelay.learning.fqi import FQIConfig, FQIResult, QModel, XGBParams, fit_fqi
 from fxdelay.market.config import MarketConfig
 from fxdelay.market.market import Market
@@ -223,16 +224,18 @@ def train_expert(
         # checkpoint: the boosters first, then the index that vouches for them
         _save_boosters(ckpt.folder, [model], first=k)
         ckpt.commit({"history": history}, written=[_booster_name(k, ai) for ai in range(3)])
-        say(
+        bar.step(
             f"expert seed {seed}: FQI iteration {k}/{config.fqi.iterations}: validation "
             f"{row['validation_return_pct']:+.2f} %, {row['validation_trades_per_day']:.1f} trades/day "
             f"({row['elapsed_s']:.0f} s)"
         )
         return row["validation_return_pct"]
 
-    result = fit_fqi(
-        train.agent_features(), ret, cost, config.fqi, seed=seed, score=score, start=start
-    )
+    bar = ProgressBar(config.fqi.iterations, f"expert seed {seed}: FQI", say, initial=len(history))
+    with bar:
+        result = fit_fqi(
+            train.agent_features(), ret, cost, config.fqi, seed=seed, score=score, start=start
+        )
     best = result.best_iteration
     with staged_dir(final) as tmp:
         _save_boosters(tmp, result.models)

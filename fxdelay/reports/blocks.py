@@ -591,10 +591,9 @@ def imitators_cost(results: Results) -> str:
 # --- the README's commands ---------------------------------------------------------
 
 TIMINGS = {
-    "main_job": "install, import and the default `fxdelay backtest --year 2019`, cold",
-    "backtest_cold": "the default `fxdelay backtest --year 2019`, cold (only the imported store)",
+    "main_job": "command 1 (install from nothing, import, the default `fxdelay backtest --year 2019`, cold) from a clean clone",
     "backtest_warm": "`fxdelay backtest --year 2019` again (models reused)",
-    "tests": "the default test set",
+    "tests": "command 2 (install from nothing, then the default test set) from a clean clone",
 }
 
 
