@@ -113,7 +113,10 @@ def trading_headline(results: Results) -> str:
     for c in ("delay_cost", "adaptation_effect", "dida_minus_naive"):
         rows.append([TERMS[c][0], verdict(dec.iv[(c, "mean")]), seeds_text(dec.per_seed(c))])
     head = ["2019, % of the invested amount", "seed-mean policy [95 % interval]", f"over {n} seeds"]
-    return md_table(head, rows) + f"\n\n{STD_NOTE}. From `docs/results/{DECOMPOSITION}`."
+    return md_table(head, rows) + (
+        f"\n\n{STD_NOTE}. From `docs/results/{DECOMPOSITION}`: DIDA with the boosted "
+        "imitator, the default before issue 18 (its README)."
+    )
 
 
 def trading_findings(results: Results) -> str:
