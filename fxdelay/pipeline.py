@@ -8,8 +8,6 @@ a second run with the same configuration only replays the test year.
 from __future__ import annotations
 
 import dataclasses
-import sys
-import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -23,7 +21,9 @@ from fxdelay.backtest.policies import reference_actions
 from fxdelay.backtest.uncertainty import BootstrapConfig
 from fxdelay.common.errors import ConfigError, ModelError
 from fxdelay.common.paths import reports_dir
+from fxdelay.common.progress import stderr_line
 from fxdelay.common.stage import load_or_build
+from fxdelay.learning.delayed_fqi import delayed_fqi_config
 from fxdelay.learning.dida import DIDAConfig
 from fxdelay.learning.dida_run import (
     DIDARun,
@@ -35,11 +35,10 @@ from fxdelay.learning.dida_run import (
 from fxdelay.learning.expert import Expert, ExpertConfig, expert_dir, load_expert, train_expert
 from fxdelay.learning.fqi import FQIConfig
 from fxdelay.market.config import MarketConfig
+from fxdelay.market.label_worlds import check_trainable
 from fxdelay.market.market import Market, build_market
 
-
-def _stderr(msg: str) -> None:
-    print(f"[{time.strftime('%H:%M:%S')}] {msg}", file=sys.stderr, flush=True)
+_stderr = stderr_line  # timestamped lines on stderr; a bar on a terminal (common.progress)
 
 
 @dataclass(frozen=True)
@@ -59,8 +58,12 @@ class RunConfig:
     # naively under the delay. One more full DIDA run per seed.
     decompose: bool = True
     bootstrap: BootstrapConfig = field(default_factory=BootstrapConfig)
+    # The price DIDA's expert sees at the fill instant when it labels
+    # (fxdelay.market.label_worlds): "bars" (the bar's open), "bridge[:SEED]" or "line"
+    label_world: str = "bars"
 
     def __post_init__(self) -> None:
+        check_trainable(self.label_world)  # one sentence for an unknown or tick-only world
         if self.validation_year in self.train_years:
             raise ConfigError(f"validation year {self.validation_year} is also a training year")
         if not self.seeds:
@@ -97,7 +100,9 @@ class RunConfig:
         dida = self.dida
         if delay != self.market.delay_s and not full:
             dida = dataclasses.replace(dida, iterations=min(dida.iterations, self.sweep_iterations))
-        return DIDARunConfig(self.expert, dida, delay, seed)
+        # at 0 s the fill is at the bar boundary, where no world has moved: one run serves all
+        world = self.label_world if delay > 0 else "bars"
+        return DIDARunConfig(self.expert, dida, delay, seed, world)
 
 
 class Pipeline:
@@ -186,6 +191,44 @@ class Pipeline:
         )
         self._experts[seed] = expert
         return expert
+
+    def delayed_fqi(
+        self,
+        seed: int,
+        delay_s: float | None = None,
+        price_model: str = "linear",
+        fqi: FQIConfig | None = None,
+    ) -> Expert:
+        """Delayed FQI of ``seed`` (:mod:`fxdelay.learning.delayed_fqi`): FQI on the
+        bar-close states, rewards paid at the fills ``delay_s`` later under
+        ``price_model``, its iteration chosen on the validation year under the same fills;
+        the expert's FQI settings unless ``fqi`` (e.g. from the 2018 search) is given.
+        Reused when whole, rebuilt when damaged, trained when missing."""
+        delay = self.config.market.delay_s if delay_s is None else float(delay_s)
+        cfg = delayed_fqi_config(self.config.expert, delay, price_model, fqi)
+        tag = f"delayed FQI seed {seed} delay {delay:g}s ({price_model} fills)"
+
+        def build() -> Expert:
+            self.say(
+                f"{tag}: training on {list(cfg.train_years)}, selecting on {cfg.validation_year}"
+            )
+            return train_expert(
+                cfg,
+                seed,
+                self.market(cfg.train_years, price_model=price_model, train=True),
+                self.market(cfg.validation_year, price_model=price_model, train=True),
+                self.root,
+                progress=self.say,
+            )
+
+        def load(f: Path, man: dict) -> Expert:
+            model = load_expert(f, expect=cfg, manifest=man)
+            self.say(f"{tag}: reusing {f} (iteration {model.iteration})")
+            return model
+
+        return load_or_build(
+            expert_dir(self.root, cfg, seed), what=tag, load=load, build=build, say=self.say
+        )
 
     def dida(
         self, seed: int, delay_s: float | None = None, retrain: bool = False, full: bool = False
