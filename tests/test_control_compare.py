@@ -1,6 +1,6 @@
 """fxdelay.control.compare on hand-made sweep folders: per-seed normalisation, the paired
 difference and its t interval worked by hand, budgets a method did not reach, the
-summary paragraph's block, and the whole render."""
+summary paragraph, and the whole render."""
 
 from __future__ import annotations
 
@@ -84,14 +84,8 @@ def test_rows_budgets_and_render(root: Path) -> None:
     assert keys == [("DIDA", 50_000), ("A-SAC", 50_000), ("DIDA", 100_000)]
     md = compare.equal_budget_markdown(rows)
     assert "| HalfCheetah-v5-d5 | 50,000 | A-SAC | 3 | 0.10 ± 0.00 | +0.43" in md
-    doc = root / "doc.md"
-    doc.write_text(f"intro\n{compare.START}\nold text\n{compare.END}\nrest\n")
     out = compare.render(root)
     assert (root / "comparison.md").is_file() and (root / "comparison.json").is_file()
     assert (root / "comparison-HalfCheetah-v5-d5.png").stat().st_size > 0
     assert "DIDA − A-SAC +0.43" in out["paragraph"]
-    assert compare.write_paragraph(doc, out["paragraph"])
-    text = doc.read_text()
-    assert text.startswith("intro\n") and text.endswith("rest\n") and "old text" not in text
-    assert out["paragraph"] in text
-    assert not compare.write_paragraph(root / "comparison.md", "x")  # no markers: untouched
+    assert "(beyond noise, 3 paired seeds)" in out["paragraph"]

@@ -1,6 +1,9 @@
 """The paper's control comparison from committed sweep folders: DIDA against the delayed
 baselines at equal environment steps, the delay sweep, and DIDA's imitation variants.
 
+The published blocks ``control.comparison``, ``control.delays``, ``control.variants`` and
+``control.comparison_summary`` (:mod:`fxdelay.reports.publish`) are these tables.
+
 Everything here reads the small files the sweeps commit under ``docs/results/control/``
 (``<folder>/<task>/curves.csv`` and ``results.json``) and writes tables (Markdown and
 JSON) and figures beside them; nothing is trained. :data:`COMPARISON` names, per task and
@@ -65,6 +68,10 @@ COMPARISON: dict[str, dict[str, tuple[str, str]]] = {
         "A-TRPO": ("trpo-Reacher-v5-200000", "a-trpo"),
         "M-TRPO": ("trpo-Reacher-v5-200000", "m-trpo"),
     },
+}
+#: Per env id, the folder of DIDA's main run (what the published control blocks use).
+MAIN_DIDA: dict[str, str] = {
+    task.rsplit("-d", 1)[0]: methods["DIDA"][0] for task, methods in COMPARISON.items()
 }
 BUDGETS: tuple[int, ...] = (50_000, 100_000, 200_000)
 #: DIDA's imitation variants on HalfCheetah: label -> folder (today's DIDA is
@@ -415,9 +422,6 @@ def plot_delays(rows: Sequence[Mapping[str, Any]], path: Path) -> Path:
     return path
 
 
-START, END = "<!-- control-comparison:start -->", "<!-- control-comparison:end -->"
-
-
 def summary_paragraph(payload: Mapping[str, Any]) -> str:
     """One paragraph (Markdown) of the equal-budget verdicts, from :func:`render`'s payload:
     per task, at the largest budget both DIDA and a baseline reached, DIDA − baseline."""
@@ -453,17 +457,6 @@ def summary_paragraph(payload: Mapping[str, Any]) -> str:
     return head + " ".join(parts)
 
 
-def write_paragraph(doc: Path, text: str) -> bool:
-    """Replace what stands between :data:`START` and :data:`END` in ``doc`` (False: no markers)."""
-    body = doc.read_text()
-    if START not in body or END not in body:
-        return False
-    pre, rest = body.split(START, 1)
-    _, post = rest.split(END, 1)
-    doc.write_text(f"{pre}{START}\n{text}\n{END}{post}")
-    return True
-
-
 def render(root: Path) -> dict[str, Any]:
     """Write ``comparison.md``, ``comparison.json`` and one figure per task under ``root``."""
     data = load_comparison(root)
@@ -494,16 +487,8 @@ def main(argv: list[str] | None = None) -> int:
         default="docs/results/control",
         help="folder of the committed sweep folders (default docs/results/control)",
     )
-    p.add_argument(
-        "--doc",
-        default="docs/control.md",
-        help="Markdown file whose control-comparison block gets the summary paragraph "
-        "(default docs/control.md; skipped when it has no markers)",
-    )
     a = p.parse_args(argv)
     out = render(Path(a.root))
-    if Path(a.doc).is_file() and write_paragraph(Path(a.doc), out["paragraph"]):
-        print(f"updated the summary paragraph in {a.doc}")
     print((Path(a.root) / "comparison.md").read_text())
     print(f"figures: {', '.join(out['figures'].values())}")
     return 0

@@ -288,13 +288,18 @@ def _control(results: Results) -> pd.DataFrame:
 
 
 def _main_dida(d: pd.DataFrame) -> dict[str, pd.DataFrame]:
-    """Per task, DIDA's main run: the most seeds, then the fewest steps, then the plainest
-    folder name (``halfcheetah-dida`` before ``halfcheetah-dida-buffer50``)."""
+    """Per task, DIDA's main run: the folder :data:`fxdelay.control.compare.MAIN_DIDA` names
+    (variants of the imitation step are never the main run), else the most seeds, then the
+    fewest steps, then the plainest folder name."""
+    from fxdelay.control.compare import MAIN_DIDA
+
     out = {}
     for env, g in d[d["method"] == "dida"].groupby("env"):
         keys = g.groupby("folder").agg(n=("seed", "size"), steps=("env_steps", "max"))
         keys["len"] = [len(f) for f in keys.index]
         folder = keys.sort_values(["n", "steps", "len"], ascending=[False, True, True]).index[0]
+        if MAIN_DIDA.get(env) in keys.index:
+            folder = MAIN_DIDA[env]
         out[env] = g[g["folder"] == folder].sort_values("seed")
     return out
 
@@ -309,8 +314,13 @@ def control_table(results: Results) -> str:
     d = _control(results)
     dida = _main_dida(d)
     rows, keys = [], []
+    from fxdelay.control.compare import VARIANTS
+
+    variant = {folder: label for label, folder in VARIANTS.items()}
     for (env, method, steps, folder), g in d.groupby(["env", "method", "env_steps", "folder"]):
         name = _METHOD.get(method, method.upper())
+        if folder in variant:
+            name += f", imitation variant: {variant[folder]}"
         if method != "dida" and env in dida:
             own = int(dida[env]["env_steps"].max())
             if steps < own:
@@ -363,6 +373,8 @@ def control_headline(results: Results) -> str:
 
 def control_findings(results: Results) -> str:
     """The comparisons the control page states, each with its interval over seeds."""
+    from fxdelay.control.compare import VARIANTS
+
     d = _control(results)
     dida = _main_dida(d)
     out = []
@@ -387,8 +399,8 @@ def control_findings(results: Results) -> str:
                 f"{', '.join(map(str, both.seed))}: {verdict(iv, 3)}."
             )
         for folder, v in d[(d["env"] == env) & (d["method"] == "dida")].groupby("folder"):
-            if folder == g.folder.iloc[0]:
-                continue
+            if folder == g.folder.iloc[0] or folder in VARIANTS.values():
+                continue  # the imitation variants are compared at equal steps (control.variants)
             both = g.merge(v, on="seed", suffixes=("_d", "_v"))
             if len(both) >= 2:
                 iv = paired_t_interval(both.final_normalised_v - both.final_normalised_d)
@@ -403,6 +415,36 @@ def control_findings(results: Results) -> str:
                 f"normalised, paired on seeds {', '.join(map(str, both.seed))}: {what}."
             )
     return "\n".join(out)
+
+
+def control_comparison(results: Results) -> str:
+    """The equal-budget table of :mod:`fxdelay.control.compare` (issue 21)."""
+    from fxdelay.control import compare
+
+    root = results.root / "control"
+    return compare.equal_budget_markdown(compare.equal_budget_rows(compare.load_comparison(root)))
+
+
+def control_delays(results: Results) -> str:
+    """The Pendulum delay sweep at a fixed budget (:func:`fxdelay.control.compare.delay_rows`)."""
+    from fxdelay.control import compare
+
+    return compare.delay_markdown(compare.delay_rows(results.root / "control"))
+
+
+def control_variants(results: Results) -> str:
+    """DIDA's imitation variants on HalfCheetah against today's DIDA (issue 22)."""
+    from fxdelay.control import compare
+
+    return compare.variants_markdown(compare.variant_rows(results.root / "control"))
+
+
+def control_comparison_summary(results: Results) -> str:
+    """The one-paragraph verdict of the equal-budget comparison, per task and baseline."""
+    from fxdelay.control import compare
+
+    rows = compare.equal_budget_rows(compare.load_comparison(results.root / "control"))
+    return compare.summary_paragraph({"equal_budget": rows})
 
 
 BENCH_CONTROL = "bench/control.json"
