@@ -45,9 +45,10 @@ import numpy as np
 import pandas as pd
 
 from fxdelay.backtest.compare import TERMS, compare_year
-from fxdelay.backtest.engine import rollout, run_backtest
+from fxdelay.backtest.engine import run_backtest
 from fxdelay.backtest.uncertainty import BootstrapConfig
 from fxdelay.common.manifest import library_versions, to_jsonable, write_json_atomic
+from fxdelay.learning.construction import label_flips, state_gap
 from fxdelay.learning.dida import DIDAConfig
 from fxdelay.learning.fqi import FQIConfig
 from fxdelay.learning.search import Candidate, best_candidate, run_search, summarise
@@ -99,37 +100,24 @@ def pipeline(world: str = "bars", seeds=(0,)) -> Pipeline:
 def stage_gap(seeds) -> None:
     pipe = pipeline()
     m = pipe.market(YEAR, price_model="linear")
-    names = m.feature_names()[:-1]  # the hour is the same in both states
-    agent = m.agent_features()[..., :-1].astype(np.float64)
-    per_world = {}
-    for world in WORLDS:
-        lab = m.label_features(DELAY, world, seed=0)[..., :-1].astype(np.float64)
-        gap = np.abs(lab - agent)
-        per_world[world] = {
-            "mean_abs_gap_pips": float(gap.mean()),
-            "mean_abs_gap_pips_per_feature": dict(
-                zip(names, gap.reshape(-1, len(names)).mean(0).tolist(), strict=True)
-            ),
+    gaps = {w: state_gap(m, DELAY, w, seed=0) for w in WORLDS}
+    per_world = {
+        w: {
+            "mean_abs_gap_pips": g["mean_abs_gap"],
+            "mean_abs_gap_pips_per_feature": g["gap_per_feature"],
         }
-    sizes = dict(zip(names, np.abs(agent).reshape(-1, len(names)).mean(0).tolist(), strict=True))
+        for w, g in gaps.items()
+    }
     flips = []
     for seed in seeds:
         expert = pipe.expert(seed)
-        naive = expert.table(m)
-        acts, hist = rollout(naive, 1)
         for world in WORLDS:
-            labels = expert.label_table(m, DELAY, world)
-            on_path = np.take_along_axis(labels, hist[..., None].astype(np.int64), -1)[..., 0]
-            row = {
-                "seed": seed,
-                "world": world,
-                "label_differs_share": float((labels != naive).mean()),
-                "label_differs_share_on_naive_path": float((on_path != acts).mean()),
-            }
+            row = label_flips(expert, m, DELAY, world)
             if world == "bars":
                 same = np.all(m.label_features(DELAY, "bars") == m.agent_features(), axis=-1)
+                differs = expert.label_table(m, DELAY, "bars") != expert.table(m)
                 row["states_identical_share"] = float(same.mean())
-                row["label_differs_where_states_identical"] = int((labels != naive)[same].sum())
+                row["label_differs_where_states_identical"] = int(differs[same].sum())
             flips.append(row)
         say(f"gap: seed {seed} done")
     fine = tick_day_agreement(pipe, seeds)
@@ -138,7 +126,7 @@ def stage_gap(seeds) -> None:
         "delay_s": DELAY,
         "what": "mean |state at D_j + 10 s in the world - state at D_j| per return feature, "
         "in pips, 2019 07-17 UTC, over every decision; feature sizes = mean |feature|",
-        "feature_mean_abs_pips": sizes,
+        "feature_mean_abs_pips": gaps["bars"]["feature_mean_abs"],
         "worlds": per_world,
         "flips": flips,
         "tick_days": fine,

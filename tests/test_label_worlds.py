@@ -257,3 +257,10 @@ def test_bars_world_labels_are_the_naive_actions_except_where_the_gap_flips_them
     )
     assert crossed[flips.any(axis=-1)].all()
     assert 0.05 < float(gap.mean()) < 0.2  # the measured ~0.106 pip per feature
+    # the library's measurement (docs/results/learning_2019/gap.json) is this one
+    from fxdelay.learning.construction import label_flips, state_gap
+
+    assert label_flips(expert, m, 10.0)["label_differs_share"] == pytest.approx(flips.mean())
+    g = state_gap(m, 10.0)
+    assert g["mean_abs_gap"] == pytest.approx(float(gap.mean()))
+    assert g["gap_per_feature"]["ret_1m"] == pytest.approx(float(gap[..., 0].mean()))
