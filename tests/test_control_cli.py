@@ -22,7 +22,7 @@ def test_dida_command_writes_results_and_plot(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     rc = _run(
-        ["dida", "--env", "LinearGaussian", "--delay", "2", "--seeds", "0", "1", *TINY]
+        ["dida", "--env", "LinearGaussian", "--delay-steps", "2", "--seeds", "0", "1", *TINY]
         + ["--reports-dir", str(tmp_path)]
     )
     assert rc == 0
@@ -78,7 +78,7 @@ def test_every_control_option_has_help_text() -> None:
     [
         ["dida", "--env", "LinearGaussian", "--baselines", "x-sac", "--iterations", "1"],
         ["dida", "--env", "NoSuchEnv-v0", "--iterations", "1"],
-        ["dida", "--env", "LinearGaussian", "--delay", "2.5", "--iterations", "1"],
+        ["dida", "--env", "LinearGaussian", "--delay-steps", "2.5", "--iterations", "1"],
         ["dida", "--env", "LinearGaussian", "--eval-episodes", "0"],
         ["noise", "--env", "LinearGaussian", "--noises", "cauchy"],
         ["sweep", "--envs", "LinearGaussian", "--runner", "sequential", "--address", "auto"],

@@ -226,7 +226,7 @@ def test_the_cli_refuses_a_pickled_checkpoint_in_one_sentence_with_exit_2(tmp_pa
     trial = tmp_path / "control/dida/trials/LinearGaussian-d2/dida/seed0"
     trial.mkdir(parents=True)
     torch.save({"policy": Payload(marker)}, trial / "checkpoint.pt")
-    args = ["control", "dida", "--env", "LinearGaussian", "--delay", "2", "--seeds", "0"]
+    args = ["control", "dida", "--env", "LinearGaussian", "--delay-steps", "2", "--seeds", "0"]
     args += ["--iterations", "1", "--steps-per-iter", "60", "--n-envs", "3"]
     args += ["--eval-episodes", "1", "--runner", "sequential", "--reports-dir", str(tmp_path)]
     assert main(args) == 2

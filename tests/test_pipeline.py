@@ -386,7 +386,7 @@ def test_cli_backtest_warm_and_errors(small_run, eurusd_store, capsys):
     "bad",
     [
         ["--spread=-1e-5"],
-        ["--delay=-10"],
+        ["--delay-s=-10"],
         ["--session", "07:00-07:00"],
         ["--spreads", "0.1", "-0.2"],
         ["--block-days", "0"],

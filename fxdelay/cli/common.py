@@ -8,6 +8,7 @@ import shlex
 import sys
 
 from fxdelay.backtest.uncertainty import BootstrapConfig
+from fxdelay.cli.options import add_delay_option
 from fxdelay.common.errors import ConfigError
 from fxdelay.learning.dida import DIDAConfig
 from fxdelay.learning.fqi import FQIConfig, XGBParams
@@ -39,12 +40,7 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
         default=str(D.market.spread),
         help="constant spread in price units (default 1e-5 = 0.1 pip), or 'data' for the store's column",
     )
-    g.add_argument(
-        "--delay",
-        type=float,
-        default=D.market.delay_s,
-        help="execution delay in seconds (default 10)",
-    )
+    add_delay_option(g, "s", D.market.delay_s, "execution delay in seconds (default 10)")
     g.add_argument(
         "--session",
         default=f"{D.market.session_start}-{D.market.session_end}",

@@ -12,6 +12,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from fxdelay.cli.options import add_delay_option
 from fxdelay.common.errors import ConfigError
 
 HELP = """\
@@ -186,7 +187,7 @@ def register(subparsers: Any) -> None:
     tr.set_defaults(func=_expert_train)
     ev = exs.add_parser("eval", help="expert undelayed, naive under the delay, and random")
     ev.add_argument("--env", required=True, help="Gymnasium env id")
-    ev.add_argument("--delay", type=float, default=5.0, help="delay in steps (default 5)")
+    add_delay_option(ev, "steps", 5.0, "delay in environment steps (default 5)")
     _eval_args(ev, [0])
     _expert_args(ev)
     _runner_args(ev, "sequential")
@@ -196,7 +197,7 @@ def register(subparsers: Any) -> None:
 
     d = sub.add_parser("dida", help="DIDA (+ baselines) at one delay")
     d.add_argument("--env", default="Pendulum-v1", help="Gymnasium env id (default Pendulum-v1)")
-    d.add_argument("--delay", type=float, default=5.0, help="delay in steps (default 5)")
+    add_delay_option(d, "steps", 5.0, "delay in environment steps (default 5)")
     d.add_argument("--noise", help="action noise on the env (see `noise --help`; default none)")
     d.add_argument(
         "--baselines",
@@ -217,7 +218,7 @@ def register(subparsers: Any) -> None:
         "--name", required=True, choices=("m-sac", "a-sac", "m-trpo", "a-trpo"), help="baseline"
     )
     b.add_argument("--env", default="Pendulum-v1", help="Gymnasium env id (default Pendulum-v1)")
-    b.add_argument("--delay", type=float, default=5.0, help="delay in steps (default 5)")
+    add_delay_option(b, "steps", 5.0, "delay in environment steps (default 5)")
     _eval_args(b, [0])
     _baseline_args(b, "--steps")
     _runner_args(b, "sequential")
@@ -242,7 +243,7 @@ def register(subparsers: Any) -> None:
 
     n = sub.add_parser("noise", help="stochastic Pendulum: DIDA under each action noise")
     n.add_argument("--env", default="Pendulum-v1", help="Gymnasium env id (default Pendulum-v1)")
-    n.add_argument("--delay", type=float, default=5.0, help="delay in steps (default 5)")
+    add_delay_option(n, "steps", 5.0, "delay in environment steps (default 5)")
     n.add_argument("--noises", nargs="+", help="noise names (default: all of them)")
     _eval_args(n, [0, 1, 2])
     _dida_args(n)

@@ -15,7 +15,6 @@ actions); it exists so that both readings of "a delay of ``d`` steps" can be che
 
 from __future__ import annotations
 
-import math
 from collections import deque
 from typing import Any, Literal
 
@@ -23,6 +22,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from fxdelay.common.delay import Delay
 from fxdelay.common.errors import ConfigError
 
 ObsFormat = Literal["flat", "dict"]
@@ -117,7 +117,7 @@ class DelayWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self.delay = float(delay)
         self.persistence = int(persistence)
         self.base_delay = int(round(base))
-        self.n_pending = int(math.ceil(self.delay - 1e-9))
+        self.n_pending = Delay(steps=self.delay).n_pending
         self.obs_format: ObsFormat = obs_format
         self.memoryless = bool(memoryless)
         self.init_actions: InitActions = init_actions

@@ -21,6 +21,7 @@ import numpy as np
 
 from fxdelay.backtest.engine import run_backtest
 from fxdelay.common.checkpoint import Checkpoint
+from fxdelay.common.delay import Delay
 from fxdelay.common.errors import ConfigError, ModelError
 from fxdelay.common.integrity import (
     DamagedFileError,
@@ -53,6 +54,7 @@ from fxdelay.learning.imitators import (
     load_imitator,
     params_from_json,
 )
+from fxdelay.market.config import MarketConfig
 from fxdelay.market.market import Market
 
 Progress = Callable[[str], None]
@@ -60,15 +62,29 @@ Progress = Callable[[str], None]
 
 @dataclass(frozen=True)
 class DIDARunConfig:
+    """One DIDA run: the expert it imitates, DIDA's settings, the delay in seconds it is
+    trained under and its seed. The expert is undelayed (its key leaves the market's
+    delay out), so the run carries the delay itself: its market is the expert's market
+    under ``delay_s`` (:attr:`market`), from which the delay's value and ``n_pending``
+    come."""
+
     expert: ExpertConfig
     dida: DIDAConfig
     delay_s: float
     seed: int
 
     @property
+    def market(self) -> MarketConfig:
+        return self.expert.market.with_delay(self.delay_s)
+
+    @property
+    def delay(self) -> Delay:
+        return self.market.delay
+
+    @property
     def n_pending(self) -> int:
         """Actions pending under the delay: the imitator's history length."""
-        return self.expert.market.with_delay(self.delay_s).n_pending
+        return self.delay.n_pending
 
     def key(self) -> dict:
         d = {

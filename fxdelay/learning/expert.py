@@ -41,8 +41,14 @@ Progress = Callable[[str], None]
 
 @dataclass(frozen=True)
 class ExpertConfig:
-    """What defines an expert: the market (its delay is ignored: the expert is
-    undelayed), FQI's settings and the years it learns and is selected on."""
+    """What defines an expert: the market, FQI's settings and the years it learns and
+    is selected on.
+
+    The market's ``delay_s`` is not part of it: the expert decides at bar closes with
+    zero latency whatever the delay, so :meth:`key` (its cache folder's hash) leaves the
+    delay out and one trained expert serves every delay; the delay DIDA trains under is
+    ``DIDARunConfig.delay_s``. Keeping the field (rather than forcing it to 0) keeps
+    every existing expert folder's hash."""
 
     market: MarketConfig = field(default_factory=MarketConfig)
     fqi: FQIConfig = field(default_factory=FQIConfig)

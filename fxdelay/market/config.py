@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from fxdelay.common.delay import Delay
 from fxdelay.common.errors import ConfigError
 
 PIP = 1e-4  # EUR-USD pip in price units
@@ -28,8 +29,11 @@ class MarketConfig:
 
     ``spread`` is the constant ask-bid spread in price units (0.1 pip = 1e-5 by
     default, docs/design.md §6), or ``"data"`` to use the store's per-minute spread
-    column. ``delay_s`` is the execution delay as a duration: an order decided at a
-    bar close is filled ``delay_s`` seconds later. Session times are UTC, the
+    column. ``delay_s`` is the execution delay in seconds: an order decided at a bar
+    close is filled ``delay_s`` seconds later. It is the trading side's one home of the
+    delay (:attr:`delay`, :attr:`n_pending`); ``run_backtest(delay_s=...)`` and
+    ``DIDARunConfig.delay_s`` replay or train on this market with another delay
+    (``with_delay``). Session times are UTC, the
     session is one episode: flat at its start, forced flat at its end.
 
     A session whose end is earlier than its start runs overnight (``22:00-06:00``:
@@ -120,10 +124,14 @@ class MarketConfig:
         return (self.session_end_min - self.session_start_min) % (24 * 60) or 24 * 60
 
     @property
+    def delay(self) -> Delay:
+        """The execution delay as a value (:class:`fxdelay.common.delay.Delay`)."""
+        return Delay(seconds=self.delay_s)
+
+    @property
     def n_pending(self) -> int:
-        """Previous actions in the augmented state: ``ceil(delay)`` in bars, at least one
-        (the position held when the order fills)."""
-        return max(1, math.ceil(self.delay_s / 60.0 - 1e-12))
+        """Previous actions in the augmented state (:attr:`Delay.n_pending`)."""
+        return self.delay.n_pending
 
     def with_delay(self, delay_s: float) -> MarketConfig:
         from dataclasses import replace
