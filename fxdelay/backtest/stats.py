@@ -166,3 +166,36 @@ def _last_positions(frame: pd.DataFrame) -> np.ndarray:
     last = frame["day"].to_numpy()
     is_last = np.append(last[1:] != last[:-1], True)
     return frame["position"].to_numpy()[is_last]
+
+
+#: The scores a validation table keeps of a backtest, by name; the suffix says the unit:
+#: ``_pct`` a return over the replayed period in % of the invested amount, ``_ann_pct``
+#: the same annualised, ``_per_day`` a count per trading day, ``sharpe`` the daily Sharpe
+#: ratio annualised.
+SCORES = {
+    "return_pct": "Return [%]",
+    "return_ann_pct": "Return (Ann.) [%]",
+    "trades_per_day": "Trades per Day",
+    "sharpe": "Sharpe Ratio (daily, ann.)",
+}
+
+
+def score_row(stats: pd.Series, prefix: str, *names: str) -> dict[str, float]:
+    """``{f"{prefix}_{name}": value}`` for each of ``names`` (keys of :data:`SCORES`) of a
+    backtest's ``stats``: the one place where the FQI expert, the FQI search and DIDA
+    name the scores they keep per iteration (``validation_return_pct``,
+    ``train_return_ann_pct``, ...)."""
+    unknown = [n for n in names if n not in SCORES]
+    if unknown:
+        raise KeyError(f"unknown scores {unknown} (choose from {', '.join(SCORES)})")
+    return {f"{prefix}_{n}": float(stats[SCORES[n]]) for n in names}
+
+
+#: Score names of earlier fxdelay versions, read back under their current name.
+RENAMED_SCORES = {"train_return_pct": "train_return_ann_pct"}
+
+
+def upgrade_score_rows(rows: list[dict]) -> list[dict]:
+    """Score rows of an older ``scores.json`` with the current names (the training
+    return was stored as ``train_return_pct`` although it is annualised)."""
+    return [{RENAMED_SCORES.get(k, k): v for k, v in r.items()} for r in rows]

@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from fxdelay.backtest.engine import run_backtest
+from fxdelay.backtest.stats import score_row, upgrade_score_rows
 from fxdelay.common.checkpoint import Checkpoint
 from fxdelay.common.delay import Delay
 from fxdelay.common.errors import ConfigError, ModelError
@@ -206,7 +207,7 @@ def read_dida_run(config: DIDARunConfig, folder: Path, manifest: dict | None = N
         raise DamagedFileError(
             folder / "manifest.json", "its run description is malformed"
         ) from None
-    scores = read_json(check_listed(folder, man, "scores.json"))
+    scores = upgrade_score_rows(read_json(check_listed(folder, man, "scores.json")))
     return DIDARun(folder, config, scores, selected, years, man)
 
 
@@ -368,7 +369,7 @@ class _RunCheckpoint:
         if best.prefix:
             best.model = self._imitator(best.iteration, best.prefix)
         state = DIDAState(done, weights, prog["rng_state"], imitator, model)
-        return _Run(tables, list(prog["scores"]), best, model, state)
+        return _Run(tables, upgrade_score_rows(prog["scores"]), best, model, state)
 
     def save(self, rec: DIDARecord, run: _Run) -> None:
         """Checkpoint iteration ``rec``: its files first, then the index naming them."""
@@ -411,7 +412,7 @@ def _score_row(
 ) -> dict:
     """One iteration's row of ``scores.json``: the buffer, the timings, the validation
     year under the delay (return, trades, agreement with the expert's labels) and the
-    training years' annualised return."""
+    training years' annualised return (names: :func:`fxdelay.backtest.stats.score_row`)."""
     delay = config.delay_s
     res = run_backtest(validation, validation_table, delay_s=delay)
     fit_res = run_backtest(train, rec.table, delay_s=delay)
@@ -423,10 +424,9 @@ def _score_row(
         "buffer_visits": rec.weight,
         "fit_s": round(rec.fit_s, 2),
         "predict_s": round(rec.predict_s, 2),
-        "validation_return_pct": float(res.stats["Return [%]"]),
-        "validation_trades_per_day": float(res.stats["Trades per Day"]),
+        **score_row(res.stats, "validation", "return_pct", "trades_per_day"),
         **{f"validation_{k}": v for k, v in agreement.items()},
-        "train_return_pct": float(fit_res.stats["Return (Ann.) [%]"]),
+        **score_row(fit_res.stats, "train", "return_ann_pct"),
         "elapsed_s": round(elapsed_s, 1),
     }
 

@@ -20,6 +20,7 @@ import numpy as np
 import xgboost as xgb
 
 from fxdelay.backtest.engine import run_backtest
+from fxdelay.backtest.stats import score_row
 from fxdelay.common.checkpoint import Checkpoint
 from fxdelay.common.errors import ModelError
 from fxdelay.common.integrity import DamagedFileError, check_listed, read_verified
@@ -197,9 +198,7 @@ def train_expert(
         res = run_backtest(validation, table, delay_s=0.0, name=f"fqi-{k}")
         row = {
             "iteration": k,
-            "validation_return_pct": float(res.stats["Return [%]"]),
-            "validation_trades_per_day": float(res.stats["Trades per Day"]),
-            "validation_sharpe": float(res.stats["Sharpe Ratio (daily, ann.)"]),
+            **score_row(res.stats, "validation", "return_pct", "trades_per_day", "sharpe"),
             "elapsed_s": round(offset + time.perf_counter() - started, 2),
         }
         history.append(row)

@@ -30,6 +30,7 @@ import numpy as np
 import pandas as pd
 
 from fxdelay.backtest.engine import run_backtest
+from fxdelay.backtest.stats import score_row
 from fxdelay.common.errors import ConfigError
 from fxdelay.common.manifest import config_hash, read_json, write_json_atomic, write_manifest
 from fxdelay.learning.fqi import FQIConfig, QModel, fit_fqi
@@ -217,8 +218,7 @@ def _score_run(train: Market, val: Market, fcfg: FQIConfig, seed: int) -> list[d
         rows.append(
             {
                 "iteration": k,
-                "validation_return_pct": float(res.stats["Return [%]"]),
-                "validation_trades_per_day": float(res.stats["Trades per Day"]),
+                **score_row(res.stats, "validation", "return_pct", "trades_per_day"),
                 "elapsed_s": round(time.perf_counter() - t0, 1),
             }
         )

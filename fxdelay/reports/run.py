@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING
 import pandas as pd
 
 from fxdelay.backtest.engine import rollout
+from fxdelay.backtest.stats import RENAMED_SCORES
 from fxdelay.common.errors import ModelError
 from fxdelay.common.lock import stage_lock
 from fxdelay.common.manifest import read_json, staged_dir, write_json_atomic, write_manifest
@@ -478,7 +479,7 @@ def load_report(folder: str | Path) -> LoadedReport:
         man,
         pd.read_csv(folder / "stats.csv", index_col=0),
         daily,
-        pd.read_csv(folder / "dida_validation.csv"),
+        pd.read_csv(folder / "dida_validation.csv").rename(columns=RENAMED_SCORES),
     )
 
 
