@@ -8,6 +8,11 @@ from pathlib import Path
 
 import pytest
 
+from fxdelay.common.threads import passive_openmp
+
+passive_openmp()  # before any test module imports XGBoost or torch (and inherited by
+# the subprocesses and notebook kernels the tests start)
+
 # =====================================================================================
 # Section: real EUR-USD data and the market-data store (owner: fxdelay.data)
 #

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -111,7 +112,7 @@ class YearComparison:
             )
         return out
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         return {
             "bootstrap": {
                 "block_days": self.bootstrap.block_days,
@@ -144,7 +145,7 @@ def compare_year(
     terms: dict[str, dict[str, Interval]] = {}
     spread: dict[str, tuple[float, float]] = {}
     for kind in kinds:
-        spread[kind] = mean_std(returns[f"{kind}_seed{s}"].estimate for s in seeds)
+        spread[kind] = mean_std([returns[f"{kind}_seed{s}"].estimate for s in seeds])
     for name, (plus, minus, _label) in TERMS.items():
         if plus not in kinds or minus not in kinds:
             continue
@@ -153,11 +154,13 @@ def compare_year(
             for tag in [f"seed{s}" for s in seeds] + ["mean"]
         }
         terms[name] = by
-        spread[name] = mean_std(by[f"seed{s}"].estimate for s in seeds)
+        spread[name] = mean_std([by[f"seed{s}"].estimate for s in seeds])
     return YearComparison(cfg, seeds, returns, terms, spread)
 
 
-def sweep_intervals(rows: Sequence[dict], config: BootstrapConfig | None = None) -> pd.DataFrame:
+def sweep_intervals(
+    rows: Sequence[dict[str, Any]], config: BootstrapConfig | None = None
+) -> pd.DataFrame:
     """The latency sweep with intervals: one row per (delay, seed) and a seed-mean row
     per delay. Each input row carries ``delay_s``, ``seed`` and daily returns under
     ``naive_daily`` and ``dida_daily`` (optionally ``imitator0_daily``)."""

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -79,7 +80,7 @@ class BacktestResult:
     daily: pd.Series  # daily return in % of the invested amount
     trades: pd.DataFrame
     stats: pd.Series
-    meta: dict = field(default_factory=dict)
+    meta: dict[str, Any] = field(default_factory=dict)
 
     @property
     def equity(self) -> pd.Series:

@@ -10,12 +10,16 @@ alone. Returns are in basis points of the invested amount (1 bp = 0.01 %).
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
 
 from fxdelay.backtest.engine import rollout, step_rewards
 from fxdelay.market.market import Market
+
+if TYPE_CHECKING:  # scipy is imported only when intervals are computed
+    from fxdelay.backtest.uncertainty import BootstrapConfig
 
 
 def day_returns_bp(market: Market, policy: np.ndarray, delay_s: float) -> np.ndarray:
@@ -44,7 +48,7 @@ def compare_fill_models(
     line: Market,
     models: Mapping[str, Market],
     policies: Mapping[str, tuple[np.ndarray, float]],
-    boot,
+    boot: BootstrapConfig,
     days: Sequence[pd.Timestamp] | None = None,
 ) -> pd.DataFrame:
     """Each policy's return under the line and under each of ``models``, with the paired

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
@@ -195,7 +195,7 @@ def score_row(stats: pd.Series, prefix: str, *names: str) -> dict[str, float]:
 RENAMED_SCORES = {"train_return_pct": "train_return_ann_pct"}
 
 
-def upgrade_score_rows(rows: list[dict]) -> list[dict]:
+def upgrade_score_rows(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """Score rows of an older ``scores.json`` with the current names (the training
     return was stored as ``train_return_pct`` although it is annualised)."""
     return [{RENAMED_SCORES.get(k, k): v for k, v in r.items()} for r in rows]

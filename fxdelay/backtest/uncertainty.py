@@ -23,6 +23,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy import stats as sps
@@ -74,7 +75,7 @@ class Interval:
     def text(self, digits: int = 2) -> str:
         return f"{self.estimate:+.{digits}f} [{self.low:+.{digits}f}, {self.high:+.{digits}f}]"
 
-    def as_dict(self) -> dict:
+    def as_dict(self) -> dict[str, Any]:
         return {
             "estimate": self.estimate,
             "ci_low": self.low,
@@ -128,7 +129,7 @@ def day_bootstrap(
 ) -> Interval:
     """Total return of ``daily`` (% per day) with its day-block bootstrap interval."""
     cfg = cfg or BootstrapConfig()
-    d = _check_days(daily, what)
+    d = _check_days(np.asarray(daily, dtype=np.float64), what)
     est, lo, hi, _ = _bootstrap(d, cfg)
     return Interval(est, lo, hi, float("nan"), len(d), cfg.block_days)
 

@@ -9,12 +9,12 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import os
 import sys
 from collections.abc import Sequence
 
 from fxdelay import __version__
 from fxdelay.common.errors import FxdelayError
+from fxdelay.common.threads import passive_openmp
 
 # Subcommand modules, in the order `fxdelay --help` lists them.
 _COMMANDS = ("data", "expert", "dida", "backtest", "report", "control")
@@ -52,9 +52,7 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    os.environ.setdefault(
-        "OMP_WAIT_POLICY", "passive"
-    )  # docs/design.md §6: spin-waits starve a 2-core box
+    passive_openmp()  # before any subcommand imports XGBoost or torch
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser(argv[0] if argv and argv[0] in _COMMANDS else None)
     args = parser.parse_args(argv)

@@ -3,18 +3,19 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 from matplotlib.figure import Figure
 
 
 def finish(
     fig: Figure,
-    ax,
+    ax: Any,
     xlabel: str | None,
     ylabel: str,
     title: str,
     path: Path,
-    legend: dict | None = None,
+    legend: dict[str, Any] | None = None,
     dpi: float | None = None,
 ) -> Path:
     """Labels, grid and legend in one style for every fxdelay figure, then save the PNG."""

@@ -43,7 +43,7 @@ def load_or_build(
     if rebuild and build is None:
         raise ValueError(f"cannot rebuild {what}: no builder given")
     with stage_lock(folder, say):
-        if rebuild:
+        if rebuild and build is not None:
             return build()
         if folder.exists():
             try:

@@ -58,7 +58,6 @@ TICK_SCHEMA = pa.schema(
         ("source", pa.dictionary(pa.int32(), pa.string())),
     ]
 )
-SCHEMA = BAR_SCHEMA  # the bars' schema (kept under its old name)
 ROW_GROUP = 1 << 16  # rows per Parquet row group: reading a month touches one or two
 
 
@@ -143,8 +142,8 @@ class ImportReport:
                 lines.append(f"      ... and {len(f.dropped) - 5} more")
         if self.tick_files:
             n = sum(f.rows for f in self.tick_files)
-            first = min(f.first for f in self.tick_files)
-            last = max(f.last for f in self.tick_files)
+            first = min(f.first for f in self.tick_files if f.first is not None)
+            last = max(f.last for f in self.tick_files if f.last is not None)
             lines.append(
                 f"  {len(self.tick_files)} tick file(s) ({self.tick_files[0].format}): {n:,} ticks, "
                 f"{first:%Y-%m-%d %H:%M:%S} .. {last:%Y-%m-%d %H:%M:%S} UTC"

@@ -18,6 +18,7 @@ import shutil
 import uuid
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 from fxdelay.common.errors import DataError
 from fxdelay.common.manifest import write_json_atomic
@@ -103,7 +104,7 @@ def commit(root: Path, staged: dict[Path, Path]) -> None:
     marked ``committed`` after the last; see :func:`recover`.
     """
     j = _journal(root)
-    moves = []
+    moves: list[dict[str, Any]] = []
     for tmp, final in staged.items():
         rel = final.relative_to(root)
         backup = (

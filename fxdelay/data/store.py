@@ -14,7 +14,6 @@ from __future__ import annotations
 from fxdelay.data.importer import (
     BAR_SCHEMA,
     ROW_GROUP,
-    SCHEMA,
     TICK_SCHEMA,
     FileReport,
     ImportReport,
@@ -40,7 +39,6 @@ __all__ = [
     "DATASETS",
     "IMPORT_HINT",
     "ROW_GROUP",
-    "SCHEMA",
     "TICK_COLUMNS",
     "TICK_SCHEMA",
     "FileReport",

@@ -294,10 +294,15 @@ def check_ticks(ticks: TickFile) -> None:
     )
     refuse(
         ask < bid,
-        lambda k: f"ask below bid ({_tick_time(t[k])} UTC: bid {bid[k]:.5f}, ask {ask[k]:.5f})",
+        lambda k: (
+            f"ask below bid ({_tick_time(int(t[k]))} UTC: bid {bid[k]:.5f}, ask {ask[k]:.5f})"
+        ),
     )
     back = np.zeros(len(t), bool)
     back[1:] = t[1:] < t[:-1]
     refuse(
-        back, lambda k: f"time runs backwards ({_tick_time(t[k])} UTC after {_tick_time(t[k - 1])})"
+        back,
+        lambda k: (
+            f"time runs backwards ({_tick_time(int(t[k]))} UTC after {_tick_time(int(t[k - 1]))})"
+        ),
     )

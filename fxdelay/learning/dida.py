@@ -24,6 +24,7 @@ import dataclasses
 import time
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -67,14 +68,15 @@ class DIDAConfig:
             )
 
     @classmethod
-    def paper(cls, **changes) -> DIDAConfig:
+    def paper(cls, **changes: Any) -> DIDAConfig:
         """The paper's trading setting: Extra Trees (200 trees, min_samples_split=100,
         sqrt features, one forest), 30 iterations. The paper's state, the 60 raw
         one-minute changes, is the market's ``state="lags"`` (see ``RunConfig.paper``)."""
         return cls(imitator="extra-trees", params=ExtraTreesParams.paper(), **changes)
 
     def with_threads(self, threads: int) -> DIDAConfig:
-        return dataclasses.replace(self, params=dataclasses.replace(self.params, threads=threads))
+        params: Any = self.params
+        return dataclasses.replace(self, params=dataclasses.replace(params, threads=threads))
 
     def describe(self) -> str:
         return describe_imitator(self.imitator, self.params)
@@ -101,7 +103,7 @@ def predict_table(imitator: Imitator, features: np.ndarray, n_pending: int) -> n
     return imitator.table(FeatureBlock(features, n_pending))
 
 
-def imitation_agreement(table: np.ndarray, labels: np.ndarray, n_pending: int) -> dict:
+def imitation_agreement(table: np.ndarray, labels: np.ndarray, n_pending: int) -> dict[str, Any]:
     """How well an imitator's table matches the expert's labels ``(D, N, 3**n)``:
     along the expert's own trajectory (the rows DIDA's first iteration learns from),
     along the imitator's trajectory (the rows it will actually meet)."""
@@ -144,7 +146,7 @@ class DIDAState:
 
     iteration: int
     weights: np.ndarray
-    rng_state: dict
+    rng_state: Mapping[str, Any]
     imitator: np.ndarray
     model: Imitator | None = None
 

@@ -16,6 +16,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -87,7 +88,7 @@ class DIDARunConfig:
         """Actions pending under the delay: the imitator's history length."""
         return self.delay.n_pending
 
-    def key(self) -> dict:
+    def key(self) -> dict[str, Any]:
         d = {
             "expert": self.expert.key(),
             "dida": to_jsonable(self.dida),
@@ -112,10 +113,10 @@ class DIDARun:
 
     folder: Path
     config: DIDARunConfig
-    scores: list[dict]
+    scores: list[dict[str, Any]]
     selected: int  # 1-based iteration chosen on the validation year
     years: list[int] = field(default_factory=list)
-    manifest: dict = field(default_factory=dict, repr=False)
+    manifest: dict[str, Any] = field(default_factory=dict, repr=False)
 
     def _file(self, name: str) -> Path:
         if self.manifest:
@@ -175,7 +176,7 @@ class DIDARun:
             raise ModelError(f"DIDA run {self.folder} has no action tables for {year}")
         return predict_table(self.model(k), market().agent_features(), self.config.n_pending)
 
-    def model(self, iteration: int | None = None):
+    def model(self, iteration: int | None = None) -> Imitator:
         """The imitator of an iteration (default: the selected one), loaded from disk
         through the registry, its files checked against the manifest first."""
         k = iteration or self.selected
@@ -192,7 +193,9 @@ class DIDARun:
         return sum(p.stat().st_size for p in self.folder.rglob("*") if p.is_file())
 
 
-def read_dida_run(config: DIDARunConfig, folder: Path, manifest: dict | None = None) -> DIDARun:
+def read_dida_run(
+    config: DIDARunConfig, folder: Path, manifest: dict[str, Any] | None = None
+) -> DIDARun:
     """The DIDA run in ``folder``, its files checked against its manifest (pass
     ``manifest`` when the folder was just verified). Damage raises
     :class:`DamagedFileError`; a run of another configuration, :class:`ModelError`."""
@@ -276,7 +279,7 @@ class _Best:
     prefix: str | None = None
     names: list[str] = field(default_factory=list)
 
-    def to_json(self) -> dict:
+    def to_json(self) -> dict[str, Any]:
         return {
             "score": self.score,
             "iteration": self.iteration,
@@ -292,7 +295,7 @@ class _Run:
     last model (a booster holds every iteration) and the state to continue from."""
 
     tables: dict[int | str, list[np.ndarray]]
-    scores: list[dict] = field(default_factory=list)
+    scores: list[dict[str, Any]] = field(default_factory=list)
     best: _Best = field(default_factory=_Best)
     last_model: Imitator | None = None
     state: DIDAState | None = None
@@ -375,7 +378,11 @@ class _RunCheckpoint:
         """Checkpoint iteration ``rec``: its files first, then the index naming them."""
         i, ckpt = rec.iteration, self.ckpt
         new = [f"it{i:03d}.npz", f"state{i:03d}.npz"]
-        np.savez_compressed(ckpt.path(new[0]), **{f"t_{y}": run.tables[y][-1] for y in self.years})
+        np.savez_compressed(
+            ckpt.path(new[0]),
+            allow_pickle=False,
+            **{f"t_{y}": run.tables[y][-1] for y in self.years},
+        )
         np.savez_compressed(ckpt.path(new[1]), weights=rec.state.weights, imitator=rec.table)
         prefix = None
         if rec.state.model is not None:
@@ -409,7 +416,7 @@ def _score_row(
     validation_table: np.ndarray,
     validation_labels: np.ndarray,
     elapsed_s: float,
-) -> dict:
+) -> dict[str, Any]:
     """One iteration's row of ``scores.json``: the buffer, the timings, the validation
     year under the delay (return, trades, agreement with the expert's labels) and the
     training years' annualised return (names: :func:`fxdelay.backtest.stats.score_row`)."""
@@ -431,7 +438,7 @@ def _score_row(
     }
 
 
-def _progress_line(config: DIDARunConfig, row: dict) -> str:
+def _progress_line(config: DIDARunConfig, row: dict[str, Any]) -> str:
     return (
         f"DIDA seed {config.seed} delay {config.delay_s:g}s: iteration {row['iteration']}/"
         f"{config.dida.iterations}: validation {row['validation_return_pct']:+.2f} %, "
@@ -491,15 +498,15 @@ def train_dida_run(
             run.best = _Best(row["validation_return_pct"], rec.iteration)
             if keep_model:
                 run.best.model = rec.model
-                if not saves_all:  # refitted each iteration: the checkpoint must hold it
-                    run.best.prefix = f"best{rec.iteration:03d}_"
+                if not saves_all and rec.model is not None:  # refitted each iteration:
+                    run.best.prefix = f"best{rec.iteration:03d}_"  # the checkpoint holds it
                     run.best.names = rec.model.save(ckpt.folder, run.best.prefix)
         ckpt.save(rec, run)
         say(_progress_line(config, row))
     with staged_dir(final) as tmp:
-        for y, tables in run.tables.items():
-            np.savez_compressed(tmp / f"tables_{y}.npz", tables=np.stack(tables))
-        if saves_all:
+        for year, tables in run.tables.items():
+            np.savez_compressed(tmp / f"tables_{year}.npz", tables=np.stack(tables))
+        if saves_all and run.last_model is not None:
             run.last_model.save(tmp)  # holds every iteration
         elif keep_model and run.best.model is not None:
             run.best.model.save(tmp)  # the only forest a later command can need

@@ -15,6 +15,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import xgboost as xgb
@@ -56,7 +57,7 @@ class ExpertConfig:
     train_years: tuple[int, ...] = (2016, 2017)
     validation_year: int = 2018
 
-    def key(self) -> dict:
+    def key(self) -> dict[str, Any]:
         """The parts that change the trained model (the delay does not)."""
         d = to_jsonable(self)
         d["market"].pop("delay_s", None)
@@ -76,7 +77,7 @@ class Expert:
         config: ExpertConfig,
         seed: int,
         iteration: int,
-        scores: list[dict] | None = None,
+        scores: list[dict[str, Any]] | None = None,
     ) -> None:
         self.model = model
         self.config = config
@@ -134,14 +135,14 @@ def _checkpoint(final: Path, config: ExpertConfig, seed: int) -> Checkpoint:
 
 def _load_checkpoint(
     ckpt: Checkpoint, config: ExpertConfig, seed: int, say: Progress
-) -> tuple[FQIResult | None, list[dict]]:
+) -> tuple[FQIResult | None, list[dict[str, Any]]]:
     """The finished FQI iterations a killed run left in ``ckpt`` (each iteration's three
     boosters, checked against the sizes and hashes recorded when it finished)."""
     try:
         state = ckpt.read()
         if state is None:
             return None, []
-        history: list[dict] = state["history"]
+        history: list[dict[str, Any]] = state["history"]
         models: list[QModel] = []
         for row in history:
             k = int(row["iteration"])
@@ -234,7 +235,7 @@ def train_expert(
     return Expert(result.models[best - 1], config, seed, best, history)
 
 
-def _config_from_json(d: dict) -> ExpertConfig:
+def _config_from_json(d: dict[str, Any]) -> ExpertConfig:
     fqi = dict(d["fqi"])
     fqi["xgb"] = XGBParams(**fqi["xgb"])
     return ExpertConfig(
@@ -249,7 +250,7 @@ def load_expert(
     folder: Path,
     iteration: int | None = None,
     expect: ExpertConfig | None = None,
-    manifest: dict | None = None,
+    manifest: dict[str, Any] | None = None,
 ) -> Expert:
     """Load a saved expert (the selected iteration unless one is named).
 
@@ -287,7 +288,7 @@ def load_expert(
     return Expert(QModel(boosters, config.fqi.reward_scale), config, seed, k, scores)
 
 
-def expert_scores(folder: Path) -> list[dict]:
+def expert_scores(folder: Path) -> list[dict[str, Any]]:
     """The per-iteration validation scores of a saved expert (checked against its manifest)."""
     folder = Path(folder)
     return read_json(check_listed(folder, read_verified(folder, kind="fqi-expert"), "scores.json"))

@@ -65,7 +65,7 @@ def save_forests(path: Path, forests: Mapping[int | None, ExtraTreesClassifier])
                 "tree_max_features": [int(e.max_features_) for e in forest.estimators_],
             }
         )
-    np.savez_compressed(path, **arrays)
+    np.savez_compressed(path, allow_pickle=False, **arrays)
     return {"format": FORMAT, "forests": described}
 
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import xgboost as xgb
@@ -38,7 +39,7 @@ class XGBParams:
     nthread: int = 2
     max_bin: int = 256
 
-    def booster_params(self, seed: int) -> dict:
+    def booster_params(self, seed: int) -> dict[str, Any]:
         return {
             "objective": "reg:squarederror",
             "lambda": self.reg_lambda,
@@ -46,7 +47,7 @@ class XGBParams:
         }
 
 
-def hist_tree_params(p, seed: int) -> dict:
+def hist_tree_params(p: Any, seed: int) -> dict[str, Any]:
     """XGBoost ``hist`` parameters shared by the expert's regressors and DIDA's imitator."""
     return {
         "tree_method": "hist",

@@ -27,7 +27,7 @@ import dataclasses
 import json
 from dataclasses import dataclass
 from pathlib import Path
-from typing import ClassVar, Protocol, runtime_checkable
+from typing import Any, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 import xgboost as xgb
@@ -62,7 +62,7 @@ class FeatureBlock:
         self.shape = (d, n, n_histories(n_pending))
         self.flat = np.ascontiguousarray(features.reshape(-1, f), dtype=np.float32)
         self.hist = history_features(n_pending)
-        self.cache: dict = {}
+        self.cache: dict[object, Any] = {}
         self._joint: np.ndarray | None = None
 
     def joint(self) -> np.ndarray:
@@ -89,12 +89,45 @@ class Imitator(Protocol):
     # True: each fit continues the previous model (a checkpoint must hold it);
     # False: each fit starts from scratch on the buffer
     continues: ClassVar[bool]
-    params: object
+    # the frozen dataclass of the imitator's own parameters (part of a run's configuration)
+    Params: ClassVar[type[Any]]
+    params: Any
     seed: int
     n_pending: int
 
-    def fit(self, iteration: int, x: np.ndarray, h: np.ndarray, y: np.ndarray, w: np.ndarray):
+    def __init__(self, params: Any, seed: int, n_pending: int) -> None: ...
+
+    @staticmethod
+    def describe(params: Any) -> str:
+        """One line naming the imitator and its parameters, for reports."""
+        ...
+
+    @staticmethod
+    def files(prefix: str = "") -> list[str]:
+        """The names :meth:`save` writes."""
+        ...
+
+    @classmethod
+    def load(
+        cls,
+        folder: Path,
+        params: Any,
+        seed: int,
+        n_pending: int,
+        iteration: int,
+        prefix: str = "",
+    ) -> Imitator:
+        """The model of ``iteration`` that :meth:`save` wrote into ``folder``."""
+        ...
+
+    def fit(
+        self, iteration: int, x: np.ndarray, h: np.ndarray, y: np.ndarray, w: np.ndarray
+    ) -> None:
         """Learn iteration ``iteration`` (1-based) on the buffer."""
+
+    def replay(self, iterations: int, blocks: list[FeatureBlock]) -> None:
+        """Restore what the first ``iterations`` fits left in the blocks' caches, so that a
+        resumed run's tables are bit-identical (nothing to do for a model without a cache)."""
 
     def table(self, block: FeatureBlock) -> np.ndarray:
         """``(D, N, 3**n)`` int8: the current model's action for every minute and history."""
@@ -131,7 +164,7 @@ class BoostedParams:
     def nthread(self) -> int:  # hist_tree_params reads XGBoost's name
         return self.threads
 
-    def booster_params(self, seed: int) -> dict:
+    def booster_params(self, seed: int) -> dict[str, Any]:
         return {
             "objective": "multi:softprob",
             "num_class": 3,
@@ -184,7 +217,9 @@ class BoostedImitator:
     def describe(p: BoostedParams) -> str:
         return f"boosted trees (XGBoost, {p.rounds} rounds added per iteration)"
 
-    def fit(self, iteration, x, h, y, w) -> None:
+    def fit(
+        self, iteration: int, x: np.ndarray, h: np.ndarray, y: np.ndarray, w: np.ndarray
+    ) -> None:
         if self.booster is not None and self.rounds != (iteration - 1) * self.params.rounds:
             raise ModelError(
                 f"the boosted imitator holds {self.rounds} rounds, not iteration {iteration - 1}'s"
@@ -234,7 +269,8 @@ class BoostedImitator:
             # each range carries the (class-independent) base score once: argmax unchanged
             margin = inc if margin is None else margin + inc
             block.cache[key] = (self.rounds, margin)
-        return (np.argmax(margin, axis=1) - 1).astype(np.int8).reshape(block.shape)
+        out: np.ndarray = (np.argmax(margin, axis=1) - 1).astype(np.int8)
+        return out.reshape(block.shape)
 
     @staticmethod
     def files(prefix: str = "") -> list[str]:
@@ -242,11 +278,21 @@ class BoostedImitator:
 
     def save(self, folder: Path, prefix: str = "") -> list[str]:
         names = self.files(prefix)
+        if self.booster is None:
+            raise ModelError("the boosted imitator has not been fitted")
         self.booster.save_model(Path(folder) / names[0])
         return names
 
     @classmethod
-    def load(cls, folder, params, seed, n_pending, iteration, prefix: str = "") -> BoostedImitator:
+    def load(
+        cls,
+        folder: Path,
+        params: BoostedParams,
+        seed: int,
+        n_pending: int,
+        iteration: int,
+        prefix: str = "",
+    ) -> BoostedImitator:
         path = Path(folder) / cls.files(prefix)[0]
         if not path.exists():
             raise ModelError(f"DIDA run {folder} has no booster ({path.name})")
@@ -327,7 +373,8 @@ class ExtraTreesParams:
 def _forest_actions(forest: ExtraTreesClassifier, x: np.ndarray) -> np.ndarray:
     if len(forest.classes_) == 1:  # a history whose rows all carry one label
         return np.full(len(x), forest.classes_[0], dtype=np.int8)
-    return forest.predict(x).astype(np.int8)
+    out: np.ndarray = forest.predict(x).astype(np.int8)
+    return out
 
 
 class ExtraTreesImitator:
@@ -360,7 +407,9 @@ class ExtraTreesImitator:
             f"max_features={p.max_features}, max_samples={p.max_samples}, {per})"
         )
 
-    def fit(self, iteration, x, h, y, w) -> None:
+    def fit(
+        self, iteration: int, x: np.ndarray, h: np.ndarray, y: np.ndarray, w: np.ndarray
+    ) -> None:
         rs = self.seed * 1000 + iteration
         x = np.asarray(x, dtype=np.float32)
         if not self.params.per_history:
@@ -409,9 +458,18 @@ class ExtraTreesImitator:
         (folder / meta).write_text(json.dumps({"iteration": self.iteration, **description}))
         return [meta, forest]
 
+    def replay(self, iterations: int, blocks: list[FeatureBlock]) -> None:
+        """Nothing to restore: each fit starts from scratch and tables cache nothing."""
+
     @classmethod
     def load(
-        cls, folder, params, seed, n_pending, iteration, prefix: str = ""
+        cls,
+        folder: Path,
+        params: ExtraTreesParams,
+        seed: int,
+        n_pending: int,
+        iteration: int,
+        prefix: str = "",
     ) -> ExtraTreesImitator:
         folder = Path(folder)
         meta, forest = (folder / n for n in cls.files(prefix))
@@ -433,10 +491,10 @@ class ExtraTreesImitator:
 
 # -- the registry ------------------------------------------------------------------------
 
-IMITATORS: dict[str, type] = {c.name: c for c in (ExtraTreesImitator, BoostedImitator)}
+IMITATORS: dict[str, type[Imitator]] = {c.name: c for c in (ExtraTreesImitator, BoostedImitator)}
 
 
-def imitator_class(name: str) -> type:
+def imitator_class(name: str) -> type[Imitator]:
     try:
         return IMITATORS[name]
     except KeyError:
@@ -449,11 +507,11 @@ def imitator_names() -> list[str]:
     return sorted(IMITATORS)
 
 
-def default_params(name: str):
+def default_params(name: str) -> Any:
     return imitator_class(name).Params()
 
 
-def make_imitator(name: str, params, seed: int, n_pending: int) -> Imitator:
+def make_imitator(name: str, params: Any, seed: int, n_pending: int) -> Imitator:
     cls = imitator_class(name)
     if not isinstance(params, cls.Params):
         raise ConfigError(
@@ -463,16 +521,22 @@ def make_imitator(name: str, params, seed: int, n_pending: int) -> Imitator:
 
 
 def load_imitator(
-    name: str, folder: Path, params, seed: int, n_pending: int, iteration: int, prefix: str = ""
-):
+    name: str,
+    folder: Path,
+    params: Any,
+    seed: int,
+    n_pending: int,
+    iteration: int,
+    prefix: str = "",
+) -> Imitator:
     return imitator_class(name).load(folder, params, seed, n_pending, iteration, prefix)
 
 
-def describe_imitator(name: str, params) -> str:
+def describe_imitator(name: str, params: Any) -> str:
     return imitator_class(name).describe(params)
 
 
-def params_from_json(name: str, d: dict):
+def params_from_json(name: str, d: dict[str, Any]) -> Any:
     """Rebuild an imitator's params from a manifest's JSON."""
     cls = imitator_class(name).Params
     names = {f.name for f in dataclasses.fields(cls)}

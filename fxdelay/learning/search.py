@@ -25,6 +25,7 @@ import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -153,12 +154,14 @@ def run_search(
     if validation_year in train_years:
         raise ConfigError(f"validation year {validation_year} is also a training year")
     folder = Path(folder)
-    markets: dict[tuple, Market] = {}
+    markets: dict[tuple[MarketConfig, tuple[int, ...]], Market] = {}
 
     def get_market(cfg: MarketConfig, years: tuple[int, ...]) -> Market:
         key = (cfg, years)  # the whole config: window and state both shape the features
         if key not in markets:
-            markets[key] = build_market(cfg, years, data_dir=data_dir)
+            markets[key] = build_market(
+                cfg, years, data_dir=None if data_dir is None else str(data_dir)
+            )
         return markets[key]
 
     folder.mkdir(parents=True, exist_ok=True)
@@ -204,12 +207,12 @@ def run_search(
     return load_search(folder)
 
 
-def _score_run(train: Market, val: Market, fcfg: FQIConfig, seed: int) -> list[dict]:
+def _score_run(train: Market, val: Market, fcfg: FQIConfig, seed: int) -> list[dict[str, Any]]:
     """Train one FQI run; every iteration's undelayed validation return."""
     ret, cost = train.returns_and_costs(0.0)
     _, vcost = val.returns_and_costs(0.0)
     vfeat = val.agent_features()
-    rows: list[dict] = []
+    rows: list[dict[str, Any]] = []
     t0 = time.perf_counter()
 
     def score(k: int, model: QModel) -> float:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -35,7 +36,7 @@ class Market:
     price_model: PriceModel
     days: pd.DatetimeIndex
     decision_idx: np.ndarray  # (D, N + 1) grid minute of each decision boundary
-    _cache: dict = field(default_factory=dict, repr=False)
+    _cache: dict[tuple[Any, ...], Any] = field(default_factory=dict, repr=False)
 
     # -- shape -------------------------------------------------------------------------
     @property
@@ -225,7 +226,15 @@ def build_market(
     return Market(config, grid, model, days, decision_idx.astype(np.int64))
 
 
-def _price_model(config, bars, data_dir, fine, ticks, start, end) -> PriceModel:
+def _price_model(
+    config: MarketConfig,
+    bars: pd.DataFrame,
+    data_dir: str | None,
+    fine: FinePriceModel | None,
+    ticks: Ticks | pd.DataFrame | None,
+    start: pd.Timestamp,
+    end: pd.Timestamp,
+) -> PriceModel:
     """Resolve ``config.price_model`` with the data it needs (see PRICE_MODELS)."""
     spec, _ = parse_price_model(config.price_model)
     if spec.needs is None:
@@ -239,6 +248,7 @@ def _price_model(config, bars, data_dir, fine, ticks, start, end) -> PriceModel:
         ticks = _store_ticks(
             config, data_dir, None if spec.needs == "calibration" else (start, end)
         )
+    assert ticks is not None  # given, converted from the fine model, or read from the store
     if spec.needs == "ticks":
         return make_price_model(config.price_model, ticks=ticks)
     if from_store or not _covers(bars, ticks):
@@ -257,7 +267,9 @@ def _covers(bars: pd.DataFrame, ticks: Ticks) -> bool:
     return len(idx) > 0 and idx[0] <= ticks.times_ns[0] and idx[-1] >= ticks.times_ns[-1] - 60e9
 
 
-def _store_ticks(config: MarketConfig, data_dir, period) -> Ticks:
+def _store_ticks(
+    config: MarketConfig, data_dir: str | None, period: tuple[pd.Timestamp, pd.Timestamp] | None
+) -> Ticks:
     from fxdelay.data import available_years, load_ticks
 
     have = available_years(config.symbol, data_dir=data_dir, dataset="ticks")

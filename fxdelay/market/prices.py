@@ -38,29 +38,34 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Literal, Protocol
+from typing import TYPE_CHECKING, Any, Literal, Protocol
 
 import numpy as np
 
 from fxdelay.common.errors import ConfigError, DataError
+from fxdelay.market.config import PIP
 
 if TYPE_CHECKING:
+    import pandas as pd
+
     from fxdelay.market.grid import MinuteGrid
 
 Side = Literal["known", "fill"]
 _MIN_NS = 60_000_000_000
 KNOTS = 12  # 5-s knots of the calibrated and bridge models
-PIP = 1e-4
 
 
 class PriceModel(Protocol):
-    name: str
+    @property
+    def name(self) -> str:
+        """The model's registry name."""
+        ...
 
     def bid_series(self, grid: MinuteGrid, offset_s: float, side: Side) -> np.ndarray:
         """Bid at ``grid minute m + offset_s`` for every minute m of the grid."""
         ...
 
-    def describe(self) -> dict:
+    def describe(self) -> dict[str, Any]:
         """What a manifest records about the model (its name and fitted parameters)."""
         ...
 
@@ -106,7 +111,7 @@ class _BarModel:
     def _inside(self, grid: MinuteGrid, whole: int, frac: float) -> np.ndarray:
         raise NotImplementedError
 
-    def describe(self) -> dict:
+    def describe(self) -> dict[str, Any]:
         return {"name": self.name}
 
 
@@ -139,7 +144,7 @@ class Ticks:
             raise DataError("fine price data contain non-finite or non-positive prices")
 
     @classmethod
-    def from_frame(cls, ticks) -> Ticks:
+    def from_frame(cls, ticks: pd.DataFrame) -> Ticks:
         """From ``load_ticks`` (UTC index, ``bid`` column)."""
         return cls(np.asarray(ticks.index.asi8, np.int64), ticks["bid"].to_numpy(np.float64))
 
@@ -181,7 +186,7 @@ class FinePriceModel:
         out[ok] = px[ok]
         return out
 
-    def describe(self) -> dict:
+    def describe(self) -> dict[str, Any]:
         return {
             "name": self.name,
             "ticks": int(len(self.times_ns)),
@@ -249,14 +254,16 @@ class CalibratedPriceModel(_BarModel):
         w = pos - k
         return (1 - w) * self.coef[k] + w * self.coef[k + 1]
 
-    def predict(self, o, h, lo, c, frac: float) -> np.ndarray:
+    def predict(
+        self, o: np.ndarray, h: np.ndarray, lo: np.ndarray, c: np.ndarray, frac: float
+    ) -> np.ndarray:
         return o + _features(o, h, lo, c) @ self.coef_at(frac)
 
     def _inside(self, grid: MinuteGrid, whole: int, frac: float) -> np.ndarray:
         o, h, lo, c = (_shift(a, whole) for a in (grid.open, grid.high, grid.low, grid.close))
         return self.predict(o, h, lo, c, frac)
 
-    def describe(self) -> dict:
+    def describe(self) -> dict[str, Any]:
         return {
             "name": self.name,
             "fitted_on": list(self.fitted_on),
@@ -293,7 +300,7 @@ class BridgePriceModel(_BarModel):
 
     seed: int = 0
     name: str = "bridge"
-    _paths: dict = field(default_factory=dict, repr=False, compare=False)
+    _paths: dict[int, np.ndarray] = field(default_factory=dict, repr=False, compare=False)
 
     def _bridges(self, n: int) -> np.ndarray:
         if n not in self._paths:
@@ -310,7 +317,7 @@ class BridgePriceModel(_BarModel):
         o, h, lo, c = (_shift(a, whole) for a in (grid.open, grid.high, grid.low, grid.close))
         return o + frac * (c - o) + bar_sigma(h, lo) * _shift(z, whole)
 
-    def describe(self) -> dict:
+    def describe(self) -> dict[str, Any]:
         return {"name": self.name, "seed": self.seed, "knots_s": 60 / KNOTS}
 
 
@@ -329,7 +336,7 @@ class PriceModelSpec:
     build: Callable[..., PriceModel]
 
 
-def _build_fine(seed, ticks: Ticks | None = None, **_) -> PriceModel:
+def _build_fine(seed: int, ticks: Ticks | None = None, **_: Any) -> PriceModel:
     if ticks is None:
         raise ConfigError(
             "price model 'fine' needs second or tick prices (none were given, and the store "
@@ -338,7 +345,9 @@ def _build_fine(seed, ticks: Ticks | None = None, **_) -> PriceModel:
     return FinePriceModel(ticks.times_ns, ticks.bids)
 
 
-def _build_calibrated(seed, calibration: CalibratedPriceModel | None = None, **_) -> PriceModel:
+def _build_calibrated(
+    seed: int, calibration: CalibratedPriceModel | None = None, **_: Any
+) -> PriceModel:
     if calibration is None:
         raise ConfigError(
             "price model 'calibrated' is fitted on ticks, and the store holds none: import "
@@ -408,7 +417,7 @@ def make_price_model(
 # --------------------------------------------------------------------------- fitting
 
 
-def tick_day_grid(bars, ticks: Ticks):
+def tick_day_grid(bars: pd.DataFrame, ticks: Ticks) -> MinuteGrid:
     """The minute grid over the UTC days the ticks cover (from ``bars``, a frame)."""
     import pandas as pd
 
@@ -420,7 +429,9 @@ def tick_day_grid(bars, ticks: Ticks):
     return grid_from_bars(bars.loc[(bars.index >= start) & (bars.index < end)], start, end)
 
 
-def session_minutes(grid, ticks: Ticks, start_min: int, end_min: int, day=None) -> np.ndarray:
+def session_minutes(
+    grid: MinuteGrid, ticks: Ticks, start_min: int, end_min: int, day: str | None = None
+) -> np.ndarray:
     """Grid minutes inside the daily session ``[start_min, end_min)`` (an overnight
     session when ``start_min > end_min``) of the UTC days that hold ticks (one ``day``,
     a date string, if given), with a real bar."""
@@ -440,7 +451,9 @@ def session_minutes(grid, ticks: Ticks, start_min: int, end_min: int, day=None) 
     return np.flatnonzero(keep)
 
 
-def calibrate(bars, ticks: Ticks, start_min: int, end_min: int, day=None) -> CalibratedPriceModel:
+def calibrate(
+    bars: pd.DataFrame, ticks: Ticks, start_min: int, end_min: int, day: str | None = None
+) -> CalibratedPriceModel:
     """Fit the calibrated model on the session minutes of the tick days (or one day)."""
     import pandas as pd
 

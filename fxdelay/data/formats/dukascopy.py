@@ -172,8 +172,8 @@ def read_bi5(path: Path, symbol: str | None = None) -> TickFile | ParsedFile | S
     frame = pd.DataFrame(
         {"time": pd.DatetimeIndex(time[keep].view("datetime64[ns]")).tz_localize("UTC")}
     )
-    for k, v in cols.items():
-        frame[k] = v[keep]
+    for name_, col in cols.items():
+        frame[name_] = col[keep]
     frame["line"] = line[keep]
     return ParsedFile(
         source=_source(path, 3),
