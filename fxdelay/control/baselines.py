@@ -20,6 +20,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from fxdelay.common.errors import ConfigError
 from fxdelay.common.manifest import read_json, write_json_atomic
 from fxdelay.control.envs import TaskSpec, eval_seed, evaluate, make_delayed_env
+from fxdelay.control.sb3_io import load_replay_buffer, load_sb3, save_replay_buffer
 
 BASELINES: tuple[str, ...] = ("m-sac", "a-sac", "m-trpo", "a-trpo")
 
@@ -165,9 +166,8 @@ def _save(model: Any, folder: Path, cb: _EvalCallback, elapsed: float) -> None:
     folder.mkdir(parents=True, exist_ok=True)
     model.save(folder / "model.tmp.zip")
     os.replace(folder / "model.tmp.zip", folder / "model.zip")
-    if hasattr(model, "replay_buffer"):
-        model.save_replay_buffer(folder / "replay.tmp.pkl")
-        os.replace(folder / "replay.tmp.pkl", folder / "replay.pkl")
+    if getattr(model, "replay_buffer", None) is not None:
+        save_replay_buffer(model.replay_buffer, folder / "replay.npz")
     write_json_atomic(
         folder / "state.json",
         {
@@ -191,10 +191,12 @@ def _load(
         from stable_baselines3 import SAC as cls
     else:
         from sb3_contrib import TRPO as cls
-    model = cls.load(folder / "model.zip", env=env, device="cpu")
+    model = load_sb3(cls, folder / "model.zip", env=env, device="cpu")
     if int(model.num_timesteps) != int(state["num_timesteps"]):
         return None, 0.0  # the model and its curve come from different saves: start over
-    if hasattr(model, "replay_buffer") and (folder / "replay.pkl").is_file():
-        model.load_replay_buffer(folder / "replay.pkl")
+    if getattr(model, "replay_buffer", None) is not None:
+        if not (folder / "replay.npz").is_file():
+            return None, 0.0  # an older fxdelay's pickled buffer is never read: start over
+        load_replay_buffer(model.replay_buffer, folder / "replay.npz")
     cb.steps, cb.scores, cb._next = list(state["steps"]), list(state["scores"]), state["next"]
     return model, float(state["elapsed"])

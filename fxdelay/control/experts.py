@@ -31,6 +31,7 @@ from fxdelay.control.envs import (
     random_policy,
 )
 from fxdelay.control.lqg import LinearGaussianExpert
+from fxdelay.control.sb3_io import load_sb3
 
 ZOO_ALGOS = ("sac", "tqc")
 
@@ -171,7 +172,7 @@ def load_expert(
             from stable_baselines3 import SAC as cls
         else:
             from sb3_contrib import TQC as cls
-        model = cls.load(zip_path, custom_objects=custom, device="cpu")
+        model = load_sb3(cls, zip_path, custom, device="cpu")
         steps = zoo_training_steps(cfg) if cfg.exists() else 0
         return Expert.from_sb3(model, training_steps=steps, source=str(zip_path))
     if spec.kind == "trained":
@@ -184,7 +185,7 @@ def load_expert(
                 f"`fxdelay control expert train --env {env_id} --seed {spec.seed} --steps N`"
             )
         meta = read_json(folder / "expert.json")
-        model = SAC.load(folder / "model.zip", custom_objects=custom, device="cpu")
+        model = load_sb3(SAC, folder / "model.zip", custom, device="cpu")
         return Expert.from_sb3(
             model,
             training_steps=int(meta["steps"]),
