@@ -163,6 +163,7 @@ def trained(tmp_path_factory):
 def _key_by_hand() -> dict:
     d = json.loads(json.dumps(dataclasses.asdict(CONFIG)))
     del d["market"]["delay_s"], d["fqi"]["xgb"]["nthread"]
+    del d["fill_delay_s"]  # 0 s (an undelayed expert): left out, so old folders keep their names
     return d
 
 
