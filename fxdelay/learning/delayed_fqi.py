@@ -52,10 +52,14 @@ import dataclasses
 
 from fxdelay.common.errors import ConfigError
 from fxdelay.learning.expert import ExpertConfig
+from fxdelay.learning.fqi import FQIConfig
 
 
 def delayed_fqi_config(
-    expert: ExpertConfig, delay_s: float, price_model: str = "linear", fqi=None
+    expert: ExpertConfig,
+    delay_s: float,
+    price_model: str = "linear",
+    fqi: FQIConfig | None = None,
 ) -> ExpertConfig:
     """The delayed FQI beside ``expert``: the same market, years and (unless ``fqi`` is
     given, e.g. from the 2018 search) FQI settings, rewards paid ``delay_s`` after each

@@ -38,7 +38,13 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from fxdelay.common.errors import ConfigError
-from fxdelay.market.prices import BridgePriceModel, FinePriceModel, LinearPriceModel, _split_offset
+from fxdelay.market.prices import (
+    BridgePriceModel,
+    FinePriceModel,
+    LinearPriceModel,
+    PriceModel,
+    _split_offset,
+)
 
 if TYPE_CHECKING:
     from fxdelay.market.market import Market
@@ -62,7 +68,9 @@ def _known(market: Market, offset_s: float, seed: int) -> np.ndarray:
     return market.price_model.bid_series(market.grid, offset_s, "known")
 
 
-def _on_path(model_of_seed: Callable[[int], object]) -> Callable:
+def _on_path(
+    model_of_seed: Callable[[int], PriceModel],
+) -> Callable[[Market, float, int], np.ndarray]:
     """The price *on* a path at the instant (its fill side) inside a bar; at a bar
     boundary no path has moved yet, so the known price (the previous close)."""
 
