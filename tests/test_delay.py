@@ -47,15 +47,20 @@ def test_str_names_the_unit():
 
 
 def test_cache_keys_are_unchanged():
-    """The stage folders of the default and the paper configuration, as before the move."""
+    """The Delay value changes no stage folder: the paper configuration's folders are the
+    ones they were before it (its settings are the paper's, so they do not drift with the
+    product defaults), and a DIDA run's key holds its delay once, in seconds, beside an
+    expert key without one."""
     from fxdelay.pipeline import RunConfig
 
-    c, p = RunConfig(), RunConfig.paper()
-    assert c.expert.folder_name() == "expert-d3adb04dbd14"
-    assert c.dida_run(0).folder(Path("R")).parent.name == "dida-8b44cb004021"
+    p = RunConfig.paper()
     assert p.expert.folder_name() == "expert-0f3e057277a3"
     assert p.dida_run(0).folder(Path("R")).parent.name == "dida-f3152cca0377"
-    assert c.dida_run(0).n_pending == c.market.n_pending == 1
+    run = RunConfig().dida_run(0, 20.0)
+    key = run.key()
+    assert set(key) == {"expert", "dida", "delay_s", "seed"} and key["delay_s"] == 20.0
+    assert "delay_s" not in key["expert"]["market"]
+    assert run.n_pending == run.market.n_pending == run.delay.n_pending == 1
 
 
 @pytest.mark.parametrize(

@@ -21,12 +21,12 @@ from fxdelay.market.market import Market
 
 
 def n_histories(n_pending: int) -> int:
-    return 3**n_pending
+    return int(3**n_pending)
 
 
 def flat_history(n_pending: int) -> int:
     """History index of "every previous action flat" (the start of a session)."""
-    return (3**n_pending - 1) // 2
+    return int((3**n_pending - 1) // 2)
 
 
 def rollout(table: np.ndarray, n_pending: int = 1) -> tuple[np.ndarray, np.ndarray]:
@@ -89,7 +89,7 @@ class BacktestResult:
 
     @property
     def actions(self) -> np.ndarray:
-        return self.frame["position"].to_numpy(np.int8)
+        return np.asarray(self.frame["position"].to_numpy(np.int8))
 
     def to_parquet(self, path: str | Path) -> Path:
         path = Path(path)

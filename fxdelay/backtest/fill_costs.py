@@ -27,7 +27,7 @@ def day_returns_bp(market: Market, policy: np.ndarray, delay_s: float) -> np.nda
     policy = np.asarray(policy)
     actions = rollout(policy, market.config.n_pending)[0] if policy.ndim == 3 else policy
     ret, cost = market.returns_and_costs(delay_s)
-    return step_rewards(actions, ret, cost)[2].sum(axis=1) * 1e4
+    return np.asarray(step_rewards(actions, ret, cost)[2].sum(axis=1) * 1e4)
 
 
 def block_returns_bp(
@@ -41,7 +41,7 @@ def block_returns_bp(
     r = step_rewards(actions, ret, cost)[2][days] * 1e4
     if market.steps % block_steps:
         raise ValueError(f"{block_steps} does not divide the {market.steps} steps of a day")
-    return r.reshape(len(days), -1, block_steps).sum(axis=2).ravel()
+    return np.asarray(r.reshape(len(days), -1, block_steps).sum(axis=2).ravel())
 
 
 def compare_fill_models(

@@ -165,7 +165,7 @@ def _last_positions(frame: pd.DataFrame) -> np.ndarray:
     """Positions held at each session's end (closed by force, part of the turnover)."""
     last = frame["day"].to_numpy()
     is_last = np.append(last[1:] != last[:-1], True)
-    return frame["position"].to_numpy()[is_last]
+    return np.asarray(frame["position"].to_numpy()[is_last])
 
 
 #: The scores a validation table keeps of a backtest, by name; the suffix says the unit:

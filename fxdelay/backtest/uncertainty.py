@@ -170,7 +170,9 @@ def seed_average(daily: Mapping[int, np.ndarray]) -> np.ndarray:
     """The seeds' daily returns averaged day by day: the series of the seed-mean policy,
     whose bootstrap interval is the one for the mean over seeds (day noise only; the
     spread between seeds is reported separately as their std)."""
-    return np.mean(np.stack([np.asarray(v, dtype=np.float64) for v in daily.values()]), axis=0)
+    return np.asarray(
+        np.mean(np.stack([np.asarray(v, dtype=np.float64) for v in daily.values()]), axis=0)
+    )
 
 
 __all__ = [

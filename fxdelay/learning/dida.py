@@ -86,7 +86,7 @@ class DIDAConfig:
     def betas(self) -> np.ndarray:
         i = np.arange(1, self.iterations + 1)
         if self.beta == "paper":
-            return (i == 1).astype(float)
+            return np.asarray((i == 1).astype(float))
         if self.beta == "linear":
             return 1.0 - (i - 1) / max(self.iterations - 1, 1)
         return self.beta_decay ** (i - 1)

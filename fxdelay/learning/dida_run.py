@@ -146,7 +146,7 @@ class DIDARun:
         path = self._file(name)
         try:
             with np.load(path) as z:
-                return z["tables"]
+                return np.asarray(z["tables"])
         except (OSError, ValueError, KeyError, EOFError) as exc:
             raise DamagedFileError(path, f"numpy cannot read it: {exc}") from None
 
@@ -180,7 +180,7 @@ class DIDARun:
                 )
             year = "train"
         if self.has_year(year):
-            return self.tables(year)[k - 1]
+            return np.asarray(self.tables(year)[k - 1])
         if market is None:
             raise ModelError(f"DIDA run {self.folder} has no action tables for {year}")
         return predict_table(self.model(k), market().agent_features(), self.config.n_pending)

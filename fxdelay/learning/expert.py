@@ -72,7 +72,7 @@ class ExpertConfig:
     def key(self) -> dict[str, Any]:
         """The parts that change the trained model (the market's delay does not; the
         fill delay of a delayed FQI does)."""
-        d = to_jsonable(self)
+        d: dict[str, Any] = to_jsonable(self)
         d["market"].pop("delay_s", None)
         d["fqi"]["xgb"].pop("nthread", None)
         if not self.fill_delay_s:  # experts from before delayed FQI keep their folders
@@ -105,7 +105,7 @@ class Expert:
         """``Q(s, pos, a)`` in basis points ``(..., 3)`` for actions (-1, 0, +1)."""
         q = self.model.q_tilde(features)
         switch = np.abs(np.array([-1.0, 0.0, 1.0]) - position)
-        return q - switch * (cost[..., None] * self.model.reward_scale)
+        return np.asarray(q - switch * (cost[..., None] * self.model.reward_scale))
 
     def table(self, market: Market) -> np.ndarray:
         """``(D, N, 3)`` action per previous position, deciding on what is known at the
@@ -315,4 +315,7 @@ def load_expert(
 def expert_scores(folder: Path) -> list[dict[str, Any]]:
     """The per-iteration validation scores of a saved expert (checked against its manifest)."""
     folder = Path(folder)
-    return read_json(check_listed(folder, read_verified(folder, kind="fqi-expert"), "scores.json"))
+    scores: list[dict[str, Any]] = read_json(
+        check_listed(folder, read_verified(folder, kind="fqi-expert"), "scores.json")
+    )
+    return scores

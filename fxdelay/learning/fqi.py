@@ -113,7 +113,7 @@ def greedy_from_q(q: np.ndarray, cost_scaled: np.ndarray) -> np.ndarray:
     full = q[..., None, :] - switch * cost_scaled[..., None, None]  # (..., pos, a)
     # tiny preference against trading, then for flat, so exact ties are deterministic
     full = full - 1e-9 * switch - 1e-12 * np.abs(ACTION_VALUES)
-    return ACTION_VALUES[np.argmax(full, axis=-1)].astype(np.int8)
+    return np.asarray(ACTION_VALUES[np.argmax(full, axis=-1)].astype(np.int8))
 
 
 def fqi_targets(

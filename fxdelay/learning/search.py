@@ -237,7 +237,7 @@ def _score_run(
                 "elapsed_s": round(time.perf_counter() - t0, 1),
             }
         )
-        return rows[-1]["validation_return_pct"]
+        return float(rows[-1]["validation_return_pct"])
 
     fit_fqi(train.agent_features(), ret, cost, fcfg, seed=seed, score=score)
     return rows

@@ -34,7 +34,7 @@ class MinuteGrid:
 
     def index_of(self, times: pd.DatetimeIndex | np.ndarray) -> np.ndarray:
         ns = pd.DatetimeIndex(times).as_unit("ns").asi8
-        return (ns - self.start_ns) // _MIN_NS
+        return np.asarray((ns - self.start_ns) // _MIN_NS)
 
     def __len__(self) -> int:
         return len(self.close)

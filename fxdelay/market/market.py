@@ -45,7 +45,7 @@ class Market:
 
     @property
     def steps(self) -> int:
-        return self.decision_idx.shape[1] - 1
+        return int(self.decision_idx.shape[1] - 1)
 
     @property
     def years(self) -> list[int]:
@@ -61,7 +61,7 @@ class Market:
         key = ("series", round(offset_s, 9), side)
         if key not in self._cache:
             self._cache[key] = self.price_model.bid_series(self.grid, offset_s, side)  # type: ignore[arg-type]
-        return self._cache[key]
+        return np.asarray(self._cache[key])
 
     def _spread_at(self, offset_s: float) -> np.ndarray | float:
         if self.config.spread != "data":
@@ -74,12 +74,12 @@ class Market:
         whole, _ = _split_offset(offset_s)
         sp = self.grid.spread
         idx = np.clip(self.decision_idx + whole, 0, len(sp) - 1)
-        return sp[idx]
+        return np.asarray(sp[idx])
 
     def fill_bid(self, delay_s: float | None = None) -> np.ndarray:
         """``(D, N + 1)`` bid at every fill instant ``D_j + delay``."""
         delay = self.config.delay_s if delay_s is None else delay_s
-        return self._series(delay, "fill")[self.decision_idx]
+        return np.asarray(self._series(delay, "fill")[self.decision_idx])
 
     def fill_spread(self, delay_s: float | None = None) -> np.ndarray:
         delay = self.config.delay_s if delay_s is None else delay_s
@@ -99,14 +99,15 @@ class Market:
             ret = (p[:, 1:] - p[:, :-1]) / p[:, :-1]
             cost = (self.fill_spread(delay) / 2.0) / p
             self._cache[key] = (ret, cost)
-        return self._cache[key]
+        rc: tuple[np.ndarray, np.ndarray] = self._cache[key]
+        return rc
 
     # -- features ----------------------------------------------------------------------
     def _window_features(self, offset_s: float) -> np.ndarray:
         key = ("feat", round(offset_s, 9))
         if key not in self._cache:
             self._cache[key] = self._features_of(self._series(offset_s, "known"))
-        return self._cache[key]
+        return np.asarray(self._cache[key])
 
     def _features_of(self, series: np.ndarray) -> np.ndarray:
         """The state at every decision from a bid ``series`` sampled at ``minute + offset``
@@ -162,7 +163,7 @@ class Market:
         key = ("label", spec.name, path_seed, round(offset, 9))
         if key not in self._cache:
             self._cache[key] = self._features_of(spec.series(self, offset, path_seed))
-        return self._cache[key]
+        return np.asarray(self._cache[key])
 
     def feature_names(self) -> list[str]:
         cfg = self.config

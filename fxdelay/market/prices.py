@@ -125,7 +125,7 @@ class LinearPriceModel(_BarModel):
     def _inside(self, grid: MinuteGrid, whole: int, frac: float) -> np.ndarray:
         o = _shift(grid.open, whole)
         c = _shift(grid.close, whole)
-        return o + frac * (c - o)
+        return np.asarray(o + frac * (c - o))
 
 
 @dataclass(frozen=True)
@@ -252,12 +252,12 @@ class CalibratedPriceModel(_BarModel):
         pos = frac * KNOTS
         k = min(int(pos), KNOTS - 1)
         w = pos - k
-        return (1 - w) * self.coef[k] + w * self.coef[k + 1]
+        return np.asarray((1 - w) * self.coef[k] + w * self.coef[k + 1])
 
     def predict(
         self, o: np.ndarray, h: np.ndarray, lo: np.ndarray, c: np.ndarray, frac: float
     ) -> np.ndarray:
-        return o + _features(o, h, lo, c) @ self.coef_at(frac)
+        return np.asarray(o + _features(o, h, lo, c) @ self.coef_at(frac))
 
     def _inside(self, grid: MinuteGrid, whole: int, frac: float) -> np.ndarray:
         o, h, lo, c = (_shift(a, whole) for a in (grid.open, grid.high, grid.low, grid.close))
@@ -284,12 +284,12 @@ def standard_bridges(n: int, seed: int) -> np.ndarray:
     steps = rng.standard_normal((n, KNOTS), dtype=np.float32) * np.float32(np.sqrt(1.0 / KNOTS))
     w = np.concatenate([np.zeros((n, 1), np.float32), np.cumsum(steps, axis=1)], axis=1)
     f = (np.arange(KNOTS + 1) / KNOTS).astype(np.float32)
-    return w - f[None, :] * w[:, -1:]
+    return np.asarray(w - f[None, :] * w[:, -1:])
 
 
 def bar_sigma(h: np.ndarray, lo: np.ndarray) -> np.ndarray:
     """Per-minute standard deviation a bar's range implies (Parkinson)."""
-    return (h - lo) / np.sqrt(4.0 * np.log(2.0))
+    return np.asarray((h - lo) / np.sqrt(4.0 * np.log(2.0)))
 
 
 @dataclass
@@ -315,7 +315,7 @@ class BridgePriceModel(_BarModel):
         w = pos - k
         z = (1 - w) * b[:, k].astype(np.float64) + w * b[:, k + 1]
         o, h, lo, c = (_shift(a, whole) for a in (grid.open, grid.high, grid.low, grid.close))
-        return o + frac * (c - o) + bar_sigma(h, lo) * _shift(z, whole)
+        return np.asarray(o + frac * (c - o) + bar_sigma(h, lo) * _shift(z, whole))
 
     def describe(self) -> dict[str, Any]:
         return {"name": self.name, "seed": self.seed, "knots_s": 60 / KNOTS}
