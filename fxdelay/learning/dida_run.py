@@ -40,6 +40,7 @@ from fxdelay.common.manifest import (
     write_json_atomic,
     write_manifest,
 )
+from fxdelay.common.progress import Progress as ProgressBar
 from fxdelay.learning.dida import (
     DIDA,
     DIDAConfig,
@@ -500,6 +501,12 @@ def train_dida_run(
     )
     val_labels = dida_labels(expert, validation, config)
     started, offset = time.perf_counter(), run.elapsed_s
+    bar = ProgressBar(
+        config.dida.iterations,
+        f"DIDA seed {config.seed} delay {config.delay_s:g}s",
+        say,
+        initial=len(run.scores),
+    )
     for rec in dida:
         run.tables["train"].append(rec.table)
         for y in markets:
@@ -518,7 +525,8 @@ def train_dida_run(
                     run.best.prefix = f"best{rec.iteration:03d}_"  # the checkpoint holds it
                     run.best.names = rec.model.save(ckpt.folder, run.best.prefix)
         ckpt.save(rec, run)
-        say(_progress_line(config, row))
+        bar.step(_progress_line(config, row))
+    bar.close()
     with staged_dir(final) as tmp:
         for year, tables in run.tables.items():
             np.savez_compressed(tmp / f"tables_{year}.npz", tables=np.stack(tables))
