@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 from scipy import stats
 
+from fxdelay.common.figures import finish, save
 from fxdelay.common.manifest import write_json_atomic
 
 #: Per task: method -> (sweep folder, method name in it). The curated set the comparison
@@ -265,9 +266,7 @@ def plot_comparison(task: str, methods: Mapping[str, Curves], path: Path) -> Pat
     axes[0].set_ylabel("normalised score (mean ± std over seeds)")
     axes[1].legend(fontsize=7, loc="lower right")
     fig.suptitle(f"{task}: DIDA and the delayed baselines, held-out test episodes")
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
+    save(fig, path, dpi=110)
     plt.close(fig)
     return path
 
@@ -292,28 +291,37 @@ def variant_rows(root: Path, budget: int = 200_000) -> list[dict[str, Any]]:
                 "folder": folder,
                 "normalised": vals,
                 "minus_today": paired_difference(vals, ref),
-                "final30": _final30(root / folder),
+                "final30": _final30(root / folder, c),
             }
         )
     return rows
 
 
-def _final30(folder: Path) -> dict[str, Any] | None:
+def _final30(folder: Path, c: Curves) -> dict[int, float] | None:
+    """Normalised final score per seed on 30 test episodes (``diagnose final``), if run."""
     f = folder / "final30.json"
-    return json.loads(f.read_text()) if f.is_file() else None
+    if not f.is_file():
+        return None
+    out = {}
+    for v in json.loads(f.read_text()).values():
+        out[int(v["seed"])] = c.normalised(int(v["seed"]), float(v["mean"]))
+    return out
 
 
 def variants_markdown(rows: Sequence[Mapping[str, Any]], budget: int = 200_000) -> str:
     lines = [
         f"| HalfCheetah-v5, delay 5, {budget:,} own steps | seeds | normalised (10 test "
-        "episodes, mean ± std) | variant − today's DIDA, paired (95 % t) | folder |",
-        "|---|---|---|---|---|",
+        "episodes, mean ± std) | variant − today's DIDA, paired (95 % t) | final policy on 30 "
+        "test episodes, normalised | folder |",
+        "|---|---|---|---|---|---|",
     ]
     for r in rows:
         diff = _fmt_diff(r["minus_today"]) if "minus_today" in r else ""
+        f30 = r.get("final30")
+        f30s = _fmt_ms(list(f30.values())) if f30 else "not run"
         lines.append(
             f"| {r['variant']} | {len(r['normalised'])} | "
-            f"{_fmt_ms(list(r['normalised'].values()))} | {diff} | `{r['folder']}/` |"
+            f"{_fmt_ms(list(r['normalised'].values()))} | {diff} | {f30s} | `{r['folder']}/` |"
         )
     return "\n".join(lines) + "\n"
 
@@ -394,16 +402,15 @@ def plot_delays(rows: Sequence[Mapping[str, Any]], path: Path) -> Path:
         "k--",
         label="expert, undelayed",
     )
-    ax.set(
-        xlabel="delay (steps)",
-        ylabel="mean episode return (held-out test episodes)",
-        title="Pendulum-v1: return vs delay, fixed hyper-parameters",
+    finish(
+        fig,
+        ax,
+        "delay (steps)",
+        "mean episode return (held-out test episodes)",
+        "Pendulum-v1: return vs delay, fixed hyper-parameters",
+        path,
+        dpi=110,
     )
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
 
