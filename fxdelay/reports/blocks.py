@@ -595,6 +595,7 @@ def imitators_cost(results: Results) -> str:
 
 TIMINGS = {
     "main_job": "command 1 (install from nothing, import, the default `fxdelay backtest --year 2019`, cold) from a clean clone",
+    "backtest_cold": "the default `fxdelay backtest --year 2019` alone, cold (only the imported store), from a clean clone",
     "backtest_warm": "`fxdelay backtest --year 2019` again (models reused)",
     "tests": "command 2 (install from nothing, then the default test set) from a clean clone",
 }
@@ -619,8 +620,9 @@ def timing_commands(results: Results) -> str:
     if not lines:
         return "No timing has been committed yet (`docs/results/timing/`)."
     return "\n".join(lines) + (
-        "\n\nMeasured with `python scripts/timed.py NAME -- COMMAND` (files in "
-        "`docs/results/timing/`); the machine was shared, so an idle one is faster."
+        "\n\nEach file in `docs/results/timing/` holds the exact command, the commit, how it "
+        "was measured (`scripts/timed.py` or `/usr/bin/time`) and the machine's facts; the "
+        "machine was shared by five jobs, so an idle one is faster."
     )
 
 
