@@ -13,6 +13,8 @@ construction there, whatever the learner. These two functions measure it on a ye
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from fxdelay.backtest.engine import rollout
@@ -20,7 +22,7 @@ from fxdelay.learning.expert import Expert
 from fxdelay.market.market import Market
 
 
-def state_gap(market: Market, delay_s: float, world: str = "bars", seed: int = 0) -> dict:
+def state_gap(market: Market, delay_s: float, world: str = "bars", seed: int = 0) -> dict[str, Any]:
     """Mean |labelled state - agent state| per market feature (the hour left out, it is
     the same in both), and the mean |feature| for scale, in the features' units (pips
     for the returns and lags states), over every decision of ``market``."""
@@ -37,7 +39,9 @@ def state_gap(market: Market, delay_s: float, world: str = "bars", seed: int = 0
     }
 
 
-def label_flips(expert: Expert, market: Market, delay_s: float, world: str = "bars") -> dict:
+def label_flips(
+    expert: Expert, market: Market, delay_s: float, world: str = "bars"
+) -> dict[str, Any]:
     """How often DIDA's label (the expert on the labelled state) differs from the naive
     expert's action (the expert on the bar-close state): over every (decision, previous
     position) entry, and along the naive expert's own trajectory."""
