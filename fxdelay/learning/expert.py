@@ -15,11 +15,13 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import xgboost as xgb
 
 from fxdelay.backtest.engine import run_backtest
+from fxdelay.backtest.stats import score_row
 from fxdelay.common.checkpoint import Checkpoint
 from fxdelay.common.errors import ConfigError, ModelError
 from fxdelay.common.integrity import DamagedFileError, check_listed, read_verified
@@ -42,8 +44,14 @@ Progress = Callable[[str], None]
 
 @dataclass(frozen=True)
 class ExpertConfig:
-    """What defines an expert: the market (its delay is ignored: the expert is
-    undelayed), FQI's settings and the years it learns and is selected on."""
+    """What defines an expert: the market, FQI's settings and the years it learns and
+    is selected on.
+
+    The market's ``delay_s`` is not part of it: the expert decides at bar closes with
+    zero latency whatever the delay, so :meth:`key` (its cache folder's hash) leaves the
+    delay out and one trained expert serves every delay; the delay DIDA trains under is
+    ``DIDARunConfig.delay_s``. Keeping the field (rather than forcing it to 0) keeps
+    every existing expert folder's hash."""
 
     market: MarketConfig = field(default_factory=MarketConfig)
     fqi: FQIConfig = field(default_factory=FQIConfig)
@@ -62,10 +70,10 @@ class ExpertConfig:
                 f"decision), got {self.fill_delay_s:g}"
             )
 
-    def key(self) -> dict:
+    def key(self) -> dict[str, Any]:
         """The parts that change the trained model (the market's delay does not; the
         fill delay of a delayed FQI does)."""
-        d = to_jsonable(self)
+        d: dict[str, Any] = to_jsonable(self)
         d["market"].pop("delay_s", None)
         d["fqi"]["xgb"].pop("nthread", None)
         if not self.fill_delay_s:  # experts from before delayed FQI keep their folders
@@ -86,7 +94,7 @@ class Expert:
         config: ExpertConfig,
         seed: int,
         iteration: int,
-        scores: list[dict] | None = None,
+        scores: list[dict[str, Any]] | None = None,
     ) -> None:
         self.model = model
         self.config = config
@@ -98,7 +106,7 @@ class Expert:
         """``Q(s, pos, a)`` in basis points ``(..., 3)`` for actions (-1, 0, +1)."""
         q = self.model.q_tilde(features)
         switch = np.abs(np.array([-1.0, 0.0, 1.0]) - position)
-        return q - switch * (cost[..., None] * self.model.reward_scale)
+        return np.asarray(q - switch * (cost[..., None] * self.model.reward_scale))
 
     def table(self, market: Market) -> np.ndarray:
         """``(D, N, 3)`` action per previous position, deciding on what is known at the
@@ -150,14 +158,14 @@ def _checkpoint(final: Path, config: ExpertConfig, seed: int) -> Checkpoint:
 
 def _load_checkpoint(
     ckpt: Checkpoint, config: ExpertConfig, seed: int, say: Progress
-) -> tuple[FQIResult | None, list[dict]]:
+) -> tuple[FQIResult | None, list[dict[str, Any]]]:
     """The finished FQI iterations a killed run left in ``ckpt`` (each iteration's three
     boosters, checked against the sizes and hashes recorded when it finished)."""
     try:
         state = ckpt.read()
         if state is None:
             return None, []
-        history: list[dict] = state["history"]
+        history: list[dict[str, Any]] = state["history"]
         models: list[QModel] = []
         for row in history:
             k = int(row["iteration"])
@@ -215,9 +223,7 @@ def train_expert(
         res = run_backtest(validation, table, delay_s=fill, name=f"fqi-{k}")
         row = {
             "iteration": k,
-            "validation_return_pct": float(res.stats["Return [%]"]),
-            "validation_trades_per_day": float(res.stats["Trades per Day"]),
-            "validation_sharpe": float(res.stats["Sharpe Ratio (daily, ann.)"]),
+            **score_row(res.stats, "validation", "return_pct", "trades_per_day", "sharpe"),
             "elapsed_s": round(offset + time.perf_counter() - started, 2),
         }
         history.append(row)
@@ -255,7 +261,7 @@ def train_expert(
     return Expert(result.models[best - 1], config, seed, best, history)
 
 
-def _config_from_json(d: dict) -> ExpertConfig:
+def _config_from_json(d: dict[str, Any]) -> ExpertConfig:
     fqi = dict(d["fqi"])
     fqi["xgb"] = XGBParams(**fqi["xgb"])
     return ExpertConfig(
@@ -271,7 +277,7 @@ def load_expert(
     folder: Path,
     iteration: int | None = None,
     expect: ExpertConfig | None = None,
-    manifest: dict | None = None,
+    manifest: dict[str, Any] | None = None,
 ) -> Expert:
     """Load a saved expert (the selected iteration unless one is named).
 
@@ -309,7 +315,10 @@ def load_expert(
     return Expert(QModel(boosters, config.fqi.reward_scale), config, seed, k, scores)
 
 
-def expert_scores(folder: Path) -> list[dict]:
+def expert_scores(folder: Path) -> list[dict[str, Any]]:
     """The per-iteration validation scores of a saved expert (checked against its manifest)."""
     folder = Path(folder)
-    return read_json(check_listed(folder, read_verified(folder, kind="fqi-expert"), "scores.json"))
+    scores: list[dict[str, Any]] = read_json(
+        check_listed(folder, read_verified(folder, kind="fqi-expert"), "scores.json")
+    )
+    return scores
