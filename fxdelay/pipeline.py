@@ -1,8 +1,11 @@
-"""The whole job as a library: data -> experts -> DIDA -> backtest of a test year.
+"""The stage cache: a run's markets, experts and DIDA runs, trained or reused.
 
-The CLI's ``backtest`` and the notebooks both call :class:`Pipeline`. Every stage is
-cached under ``reports/models/`` by a hash of the configuration that defines it, so
-a second run with the same configuration only replays the test year.
+:class:`Pipeline` holds only what the studies share: the markets of a configuration
+(built once per years and fill model) and its stages, each cached under
+``reports/models/`` by a hash of the configuration that defines it, so a second run
+with the same configuration trains nothing. What is *done* with them (a year's
+backtests, a latency sweep, the spread table, ...) is a study in
+:mod:`fxdelay.studies`, which takes this cache and returns its result.
 """
 
 from __future__ import annotations
@@ -10,18 +13,17 @@ from __future__ import annotations
 import dataclasses
 import sys
 import time
+import weakref
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 
-from fxdelay.backtest.compare import YearComparison, compare_year, sweep_intervals
-from fxdelay.backtest.engine import BacktestResult, rollout, run_backtest
-from fxdelay.backtest.policies import reference_actions
 from fxdelay.backtest.uncertainty import BootstrapConfig
 from fxdelay.common.errors import ConfigError, ModelError
+from fxdelay.common.manifest import config_hash
+from fxdelay.common.paths import data_dir as store_dir
 from fxdelay.common.paths import reports_dir
 from fxdelay.common.stage import load_or_build
 from fxdelay.learning.dida import DIDAConfig
@@ -36,6 +38,8 @@ from fxdelay.learning.expert import Expert, ExpertConfig, expert_dir, load_exper
 from fxdelay.learning.fqi import FQIConfig
 from fxdelay.market.config import MarketConfig
 from fxdelay.market.market import Market, build_market
+from fxdelay.market.prices import LINE
+from fxdelay.runners import Job, Runner, SequentialRunner
 
 
 def _stderr(msg: str) -> None:
@@ -79,7 +83,7 @@ class RunConfig:
         model. A fill model is a lens on the test year: every model replays the same
         experts and DIDA tables, so the differences between models are the fill's
         alone, and ``--price-model`` never retrains a stage."""
-        return dataclasses.replace(self.market, price_model="linear")
+        return dataclasses.replace(self.market, price_model=LINE)
 
     @property
     def expert(self) -> ExpertConfig:
@@ -100,8 +104,60 @@ class RunConfig:
         return DIDARunConfig(self.expert, dida, delay, seed)
 
 
+@dataclass(frozen=True)
+class Stage:
+    """One trained stage of a grid: the expert of ``seed`` (``delay_s`` None), or its
+    DIDA run at ``delay_s`` (``full``: the full iteration count off the main delay, see
+    :meth:`RunConfig.dida_run`), under ``config``."""
+
+    config: RunConfig
+    seed: int
+    delay_s: float | None = None
+    full: bool = False
+
+    @property
+    def is_expert(self) -> bool:
+        return self.delay_s is None
+
+
+@dataclass(frozen=True)
+class _StageJob:
+    """What a runner's worker needs to build a stage: picklable, paths absolute."""
+
+    stage: Stage
+    data_dir: str | None
+    root: str
+
+
+# The caches of this process, by (configuration hash, store, root): a job run in the
+# process that asked for it (the sequential runner) uses that very cache, its markets
+# and its progress; a Ray worker opens its own.
+_OPEN: weakref.WeakValueDictionary[tuple[str, str, str], Pipeline] = weakref.WeakValueDictionary()
+
+
+def _cache_key(config: RunConfig, data_dir, root) -> tuple[str, str, str]:
+    return (config_hash(config), str(data_dir), str(Path(root).resolve()))
+
+
+def _build_stage(job: _StageJob, folder: Path) -> str:
+    """A runner job: train (or reuse) one stage; returns its folder."""
+    s = job.stage
+    pipe = _OPEN.get(_cache_key(s.config, job.data_dir, job.root))
+    if pipe is None:
+        pipe = Pipeline(s.config, job.data_dir, job.root)
+    if s.is_expert:
+        pipe.expert(s.seed)
+    else:
+        pipe.dida(s.seed, s.delay_s, full=s.full)
+    return str(folder)
+
+
+def _finished_stage(folder: Path) -> str:
+    return str(folder)
+
+
 class Pipeline:
-    """Train-or-load every stage of a configuration, and backtest years with it."""
+    """Train-or-load every stage of a configuration: the cache every study reads."""
 
     def __init__(
         self,
@@ -116,6 +172,12 @@ class Pipeline:
         self.say = progress or (lambda _m: None)
         self._markets: dict[tuple[int, ...], Market] = {}
         self._experts: dict[int, Expert] = {}
+        _OPEN[_cache_key(self.config, self.data_dir, self.root)] = self
+
+    def with_config(self, config: RunConfig) -> Pipeline:
+        """The cache of another configuration over the same store, models and progress
+        (its own markets: a market depends on the whole market configuration)."""
+        return Pipeline(config, self.data_dir, self.root, self.say)
 
     # -- data ----------------------------------------------------------------------------
     def market(
@@ -226,351 +288,44 @@ class Pipeline:
             folder, what=tag, load=load, build=build, say=self.say, rebuild=retrain
         )
 
-    # -- evaluation ----------------------------------------------------------------------
+    # -- grids -------------------------------------------------------------------------
+    def stage_folder(self, stage: Stage) -> Path:
+        if stage.is_expert:
+            return expert_dir(self.root, stage.config.expert, stage.seed)
+        return stage.config.dida_run(stage.seed, stage.delay_s, full=stage.full).folder(self.root)
+
+    def train(self, stages: Sequence[Stage], runner: Runner | None = None) -> None:
+        """Train the missing ``stages`` (of any configurations over this store and
+        root) as one grid through ``runner`` (default: in this process, one after the
+        other): the experts first, since each DIDA run needs its seed's expert. A stage
+        already finished is skipped; what is trained is deterministic, so the studies
+        that then read the stages give the same numbers whichever runner trained them.
+        """
+        runner = runner or SequentialRunner()
+        local = runner.name == SequentialRunner.name
+        # a worker elsewhere gets absolute paths; a job in this process, this cache's own
+        store = self.data_dir if local else str(store_dir(self.data_dir).resolve())
+        root = str(self.root.resolve())
+        # in this process, the other configurations' jobs report through this cache too
+        caches = [self.with_config(c) for c in {s.config for s in stages} - {self.config}]
+        for group in ([s for s in stages if s.is_expert], [s for s in stages if not s.is_expert]):
+            jobs: dict[str, Job] = {}
+            for s in group:
+                name = str(self.stage_folder(s).resolve().relative_to(root))
+                threads = max(s.config.fqi.xgb.nthread, s.config.dida.params.threads)
+                job = Job(name, _build_stage, _StageJob(s, store, root), _finished_stage, threads)
+                jobs.setdefault(name, job)
+            if jobs:
+                runner.run(list(jobs.values()), Path(root))
+        del caches
+
+    # -- tables ------------------------------------------------------------------------
     def dida_table(self, run: DIDARun, year: int | str, iteration: int | None = None) -> np.ndarray:
         """DIDA's action table for ``year`` at ``iteration`` (see ``DIDARun.action_table``,
         the one place that decides it); a year the run did not tabulate is built here."""
         return run.action_table(year, iteration, market=lambda: self.market(year))
 
-    def policy_heatmap(
-        self,
-        year: int,
-        policy: str = "dida",
-        seed: int = 0,
-        iteration: int | None = None,
-        out: Path | None = None,
-    ) -> Path:
-        """Draw the expert's (undelayed) or a DIDA iteration's (under the delay) actions on
-        ``year`` as a heatmap (x = time of day, y = day, colour = action); returns the PNG.
-        ``iteration`` defaults to the one selected on the validation year."""
-        from fxdelay.reports.heatmap import plot_policy_heatmap  # matplotlib: only when drawn
-
-        cfg = self.config
-        market = self.market(year)
-        if policy == "expert":
-            acts, _ = rollout(self.expert(seed).table(market), 1)
-            title = f"FQI expert, {year} (seed {seed}, no delay)"
-        elif policy == "dida":
-            run = self.dida(seed)
-            acts, _ = rollout(self.dida_table(run, year, iteration), cfg.market.n_pending)
-            title = (
-                f"DIDA iteration {iteration or run.selected}, {year} "
-                f"(seed {seed}, {cfg.market.delay_s:g}s)"
-            )
-        else:
-            raise ConfigError(f"unknown policy {policy!r} for a heatmap (expert or dida)")
-        out = out or self.root / f"heatmap_{policy}_{year}.png"
-        out.parent.mkdir(parents=True, exist_ok=True)
-        plot_policy_heatmap(acts, market.days, cfg.market.session_start_min, title, out)
-        return out
-
-    def evaluate_year(self, year: int, delays: Sequence[float] | None = None) -> YearResults:
-        """Backtest ``year`` for every seed: expert without delay, expert naive under the
-        delay, DIDA under the delay; flat, always long and always short as references;
-        and, with ``delays``, the latency sweep."""
-        cfg = self.config
-        if year in cfg.train_years:
-            self.say(f"warning: {year} is a training year; its results are in-sample")
-        market = self.market(year)
-        delay = cfg.market.delay_s
-        results: dict[str, BacktestResult] = {}
-        runs: dict[int, DIDARun] = {}
-        runs0: dict[int, DIDARun] = {}
-        experts: dict[int, Expert] = {}
-        policies: dict[str, tuple[np.ndarray, float]] = {}
-        for seed in cfg.seeds:
-            expert = experts[seed] = self.expert(seed)
-            run = runs[seed] = self.dida(seed)
-            table = expert.table(market)
-            policies[f"expert (no delay) seed {seed}"] = (table, 0.0)
-            policies[f"naive ({delay:g}s) seed {seed}"] = (table, delay)
-            policies[f"DIDA ({delay:g}s) seed {seed}"] = (self.dida_table(run, year), delay)
-            results[f"expert_seed{seed}"] = run_backtest(
-                market, table, delay_s=0.0, name=f"expert (no delay) seed {seed}"
-            )
-            results[f"naive_seed{seed}"] = run_backtest(
-                market, table, delay_s=delay, name=f"expert naive ({delay:g}s) seed {seed}"
-            )
-            results[f"dida_seed{seed}"] = run_backtest(
-                market,
-                self.dida_table(run, year),
-                delay_s=delay,
-                name=f"DIDA ({delay:g}s) seed {seed}",
-            )
-            if cfg.decompose:
-                run0 = runs0[seed] = self.dida(seed, 0.0, full=True)
-                results[f"imitator0_seed{seed}"] = run_backtest(
-                    market,
-                    self.imitator0_table(run0, year, delay),
-                    delay_s=delay,
-                    name=f"DIDA imitator trained at 0s, naive ({delay:g}s) seed {seed}",
-                )
-        for ref in ("flat", "long", "short"):
-            results[ref] = run_backtest(
-                market,
-                reference_actions(ref, market.n_days, market.steps),
-                delay_s=delay,
-                name=f"always {ref}",
-            )
-        sweep = None
-        if delays:
-            sweep = self.latency_sweep(year, delays, experts, runs0)
-        comparison = compare_year(
-            {k: r.daily.to_numpy() for k, r in results.items()}, cfg.seeds, cfg.bootstrap
-        )
-        yr = YearResults(year, cfg, market, results, runs, experts, sweep, comparison, runs0)
-        yr.imitators = self.imitator_comparison(year, runs)
-        if cfg.market.price_model != "linear":
-            yr.fill_models = self.fill_models(year, policies)
-        return yr
-
     def imitator_runs(self, seed: int, delay_s: float | None = None) -> dict[str, DIDARun]:
         """The finished DIDA runs of ``seed`` by imitator: the same expert, market, delay
         and DIDA procedure, any imitator parameters (nothing is trained here)."""
         return find_dida_runs(self.root, self.config.dida_run(seed, delay_s))
-
-    def imitator_comparison(
-        self, year: int, runs: dict[int, DIDARun]
-    ) -> dict[str, dict[int, DIDARun]] | None:
-        """Every imitator's runs for the configured seeds, when more than one imitator
-        has finished runs for every seed of this expert and market (else None)."""
-        found: dict[str, dict[int, DIDARun]] = {}
-        for seed in self.config.seeds:
-            for name, run in self.imitator_runs(seed).items():
-                found.setdefault(name, {})[seed] = (
-                    runs[seed] if name == self.config.dida.imitator else run
-                )
-        both = {n: r for n, r in found.items() if set(r) == set(self.config.seeds)}
-        return both if len(both) > 1 else None
-
-    def imitator_table(self, year: int, imitators: dict[str, dict[int, DIDARun]]) -> pd.DataFrame:
-        """One row per imitator and seed: the test year's return and trades/day under the
-        delay, the selected iteration with its validation return and held-out agreement,
-        time per iteration and disk."""
-        market = self.market(year)
-        delay = self.config.market.delay_s
-        rows = []
-        for name, by_seed in imitators.items():
-            for seed, run in sorted(by_seed.items()):
-                res = run_backtest(market, self.dida_table(run, year), delay_s=delay)
-                sc = pd.DataFrame(run.scores)
-                sel = sc[sc["iteration"] == run.selected].iloc[0]
-                rows.append(
-                    {
-                        "imitator": name,
-                        "seed": seed,
-                        f"return_{year}_pct": float(res.stats["Return [%]"]),
-                        f"trades_per_day_{year}": float(res.stats["Trades per Day"]),
-                        "selected_iteration": run.selected,
-                        "validation_return_pct": float(sel["validation_return_pct"]),
-                        "validation_trades_per_day": float(sel["validation_trades_per_day"]),
-                        "agreement_expert_path": float(
-                            sel.get("validation_agreement_expert_path", np.nan)
-                        ),
-                        "agreement_own_path": float(
-                            sel.get("validation_agreement_own_path", np.nan)
-                        ),
-                        "fit_s_per_iteration": float(sc["fit_s"].mean()),
-                        "tables_s_per_iteration": float(sc["predict_s"].mean()),
-                        "disk_mb": run.disk_bytes() / 1e6,
-                    }
-                )
-        return pd.DataFrame(rows)
-
-    def fill_models(
-        self, year: int, policies: dict[str, tuple[np.ndarray, float]], bridge_seeds: int = 5
-    ) -> pd.DataFrame:
-        """What the configured fill model changes against the line, for the same tables:
-        over the year (day-block intervals) and, where the store holds ticks for some
-        days of the year, over those days against the real ticks too (half-hour blocks).
-        A bridge is drawn with ``bridge_seeds`` path seeds, to show its spread."""
-        from fxdelay.backtest.fill_costs import compare_fill_models
-        from fxdelay.data import available_years, load_ticks
-        from fxdelay.market.prices import parse_price_model
-
-        name = self.config.market.price_model
-        spec, seed = parse_price_model(name)
-        line = self.market(year, price_model="linear")
-        models = {name: self.market(year)}
-        if spec.name == "bridge":
-            for s in range(seed + 1, seed + bridge_seeds):
-                models[f"bridge:{s}"] = self.market(year, price_model=f"bridge:{s}")
-        table = compare_fill_models(line, models, policies, self.config.bootstrap)
-        table.insert(0, "period", f"{year}")
-        sym = self.config.market.symbol
-        if year not in available_years(sym, self.data_dir, dataset="ticks"):
-            return table
-        ticks = load_ticks(sym, years=year, data_dir=self.data_dir, columns=["bid"])
-        days = pd.DatetimeIndex(np.unique(ticks.index.floor("D")))
-        days = days[line.days.get_indexer(days) >= 0]
-        if len(days) == 0:
-            return table
-        if spec.name != "fine":
-            models["real ticks"] = self.market(year, price_model="fine")
-        ticks_table = compare_fill_models(line, models, policies, self.config.bootstrap, days)
-        ticks_table.insert(0, "period", f"tick days {', '.join(f'{d:%Y-%m-%d}' for d in days)}")
-        return pd.concat([table, ticks_table], ignore_index=True)
-
-    def imitator0_table(self, run0: DIDARun, year: int, delay_s: float) -> np.ndarray:
-        """The 0-s imitator's table, widened to the pending actions of ``delay_s``: it
-        conditions on the last action only, as it was trained to."""
-        from fxdelay.learning.dida import expand_to_histories
-
-        table = self.dida_table(run0, year)
-        return expand_to_histories(table, self.config.market.with_delay(delay_s).n_pending)
-
-    def latency_sweep(
-        self,
-        year: int,
-        delays: Sequence[float],
-        experts: dict[int, Expert],
-        runs0: dict[int, DIDARun] | None = None,
-    ):
-        """Naive expert, DIDA and (with the decomposition) the 0-s imitator at every
-        delay, each with its day-block interval, per seed and for the seed-mean."""
-        market = self.market(year)
-        rows = []
-        for d in sorted({float(x) for x in delays}):
-            for seed, expert in experts.items():
-                naive = run_backtest(market, expert.table(market), delay_s=d)
-                run = self.dida(seed, d, full=d == 0.0 and self.config.decompose)
-                dida = run_backtest(market, self.dida_table(run, year), delay_s=d)
-                row = {
-                    "delay_s": d,
-                    "seed": seed,
-                    "naive_daily": naive.daily.to_numpy(),
-                    "dida_daily": dida.daily.to_numpy(),
-                    "dida_iterations": run.config.dida.iterations,
-                    "dida_selected": run.selected,
-                }
-                if runs0 and seed in runs0:
-                    imit = run_backtest(
-                        market, self.imitator0_table(runs0[seed], year, d), delay_s=d
-                    )
-                    row["imitator0_daily"] = imit.daily.to_numpy()
-                rows.append(row)
-                self.say(
-                    f"latency {d:g}s seed {seed}: naive {naive.stats['Return [%]']:+.2f} %, "
-                    f"DIDA {dida.stats['Return [%]']:+.2f} %"
-                )
-        return sweep_intervals(rows, self.config.bootstrap)
-
-
-@dataclass
-class YearResults:
-    year: int
-    config: RunConfig
-    market: Market
-    results: dict[str, BacktestResult]
-    runs: dict[int, DIDARun]
-    experts: dict[int, Expert]
-    sweep: pd.DataFrame | None = None
-    comparison: YearComparison | None = None
-    runs0: dict[int, DIDARun] = field(default_factory=dict)  # the 0-s imitators (decomposition)
-    spreads: pd.DataFrame | None = None  # spread sensitivity table (see spread_sensitivity)
-    # every imitator's runs, when runs with more than one exist (side by side in the report)
-    imitators: dict[str, dict[int, DIDARun]] | None = None
-    fill_models: pd.DataFrame | None = None  # the fill model against the line (--price-model)
-
-    def stats_table(self) -> pd.DataFrame:
-        return pd.DataFrame({k: r.stats for k, r in self.results.items()}).T
-
-
-def spread_sensitivity(
-    config: RunConfig,
-    year: int,
-    spreads_pips: Sequence[float],
-    *,
-    data_dir: str | Path | None = None,
-    reports_root: str | Path | None = None,
-    progress: Callable[[str], None] | None = _stderr,
-    base: YearResults | None = None,
-    retrain: bool = True,
-) -> pd.DataFrame:
-    """Expert, naive expert and DIDA at each spread (in pips), each with its interval.
-
-    With ``retrain`` (the default) each spread is a full configuration of its own: FQI
-    learns a different policy when trading costs more, so the experts and DIDA are
-    trained (or reused from the cache) per spread, with the same seeds; the
-    decomposition's 0-s imitator is skipped. Without it, the policies of ``base`` (the
-    year evaluated at the configuration's own spread, required then) keep their actions
-    and are replayed at each spread: what the trained policies would earn if the real
-    cost were higher, in seconds instead of a training run per spread.
-    ``base`` is reused at its own spread either way.
-    """
-    from fxdelay.market.config import PIP
-
-    spreads = [float(x) for x in spreads_pips]
-    bad = [x for x in spreads if not np.isfinite(x) or x < 0]
-    if bad:
-        raise ConfigError(f"spreads must be non-negative numbers of pips, got {bad[0]:g}")
-    if not spreads:
-        raise ConfigError("the spread table needs at least one spread")
-    rows = []
-    say = progress or (lambda _m: None)
-    for pips in sorted(set(spreads)):
-        price = round(pips * PIP, 12)
-        if base is not None and base.config.market.spread == price:
-            comp = base.comparison
-        elif not retrain:
-            if base is None:
-                raise ConfigError(
-                    "replaying policies at other spreads needs the base year's results"
-                )
-            comp = _replay_at_spread(base, price, data_dir)
-        else:
-            cfg = dataclasses.replace(
-                config,
-                market=dataclasses.replace(config.market, spread=price),
-                decompose=False,
-            )
-            say(f"spread table: {pips:g} pip")
-            yr = Pipeline(cfg, data_dir, reports_root, progress).evaluate_year(year)
-            comp = yr.comparison
-        assert comp is not None
-        for kind in ("expert", "naive", "dida"):
-            for tag in [f"seed{s}" for s in config.seeds] + ["mean"]:
-                iv = comp.returns[f"{kind}_{tag}"]
-                rows.append(
-                    {
-                        "spread_pips": pips,
-                        "mode": "retrained" if retrain else "replayed",
-                        "policy": kind,
-                        "seed": tag.removeprefix("seed"),
-                        "estimate": iv.estimate,
-                        "ci_low": iv.low,
-                        "ci_high": iv.high,
-                        "p_value": float("nan"),
-                    }
-                )
-        for term in ("dida_minus_naive", "dida_minus_expert"):
-            for tag in [f"seed{s}" for s in config.seeds] + ["mean"]:
-                iv = comp.terms[term][tag]
-                rows.append(
-                    {
-                        "spread_pips": pips,
-                        "mode": "retrained" if retrain else "replayed",
-                        "policy": term,
-                        "seed": tag.removeprefix("seed"),
-                        "estimate": iv.estimate,
-                        "ci_low": iv.low,
-                        "ci_high": iv.high,
-                        "p_value": iv.p_value,
-                    }
-                )
-    return pd.DataFrame(rows)
-
-
-def _replay_at_spread(base: YearResults, price: float, data_dir) -> YearComparison:
-    """The base year's policies, actions unchanged, replayed with a constant spread."""
-    cfg = base.config
-    market = build_market(
-        dataclasses.replace(cfg.market, spread=price), base.year, data_dir=data_dir
-    )
-    delay = cfg.market.delay_s
-    daily = {}
-    for key, res in base.results.items():
-        acts = res.actions.reshape(base.market.n_days, base.market.steps)
-        daily[key] = run_backtest(market, acts, delay_s=res.delay_s).daily.to_numpy()
-    assert all(r.delay_s in (0.0, delay) for r in base.results.values())
-    return compare_year(daily, cfg.seeds, cfg.bootstrap)

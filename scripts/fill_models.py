@@ -85,7 +85,7 @@ def error_table(bars, ticks: Ticks, cfg: MarketConfig, delay_s: float) -> pd.Dat
                 "calibrated": cal.predict(o, h, lo, c, frac),
             }
             for s in BRIDGE_SEEDS:
-                preds[f"bridge:{s}"] = BridgePriceModel(seed=s)._inside(grid, 0, frac)[m]
+                preds[f"bridge:{s}"] = BridgePriceModel(seed=s).inside_fill(grid, 0, frac)[m]
             preds["real ticks"] = y
             for name, p in preds.items():
                 if name != "calibrated" and sample == "in" and fit_day != DAYS[0]:

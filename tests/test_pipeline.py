@@ -17,6 +17,7 @@ from fxdelay.learning.fqi import FQIConfig, XGBParams
 from fxdelay.market import MarketConfig
 from fxdelay.pipeline import Pipeline, RunConfig
 from fxdelay.reports import load_report, write_year_report
+from fxdelay.studies import YearRequest, evaluate_year, year_report
 
 SMALL = RunConfig(
     market=MarketConfig(session_start="07:00", session_end="08:00"),
@@ -44,13 +45,19 @@ SMALL_ARGS = [
 
 
 @pytest.fixture(scope="module")
-def small_run(eurusd_store, tmp_path_factory):
+def small_report(eurusd_store, tmp_path_factory):
     root = tmp_path_factory.mktemp("reports")
     messages: list[str] = []
     pipe = Pipeline(SMALL, data_dir=eurusd_store, reports_root=root, progress=messages.append)
-    yr = pipe.evaluate_year(2019, delays=[0, 10, 30])
-    out = write_year_report(pipe, yr, root / "2019", command="test")
-    return pipe, yr, out, messages, root
+    report = year_report(pipe, YearRequest(2019, delays=(0, 10, 30)))
+    out = write_year_report(report.sections, root / "2019", command="test")
+    return pipe, report, out, messages, root
+
+
+@pytest.fixture(scope="module")
+def small_run(small_report):
+    pipe, report, out, messages, root = small_report
+    return pipe, report.year, out, messages, root
 
 
 # -- an independent replay: bars -> fill mids -> plain-loop rollout and P&L -------------------
@@ -222,8 +229,9 @@ def test_selected_iterations_are_the_best_on_the_validation_year(small_run, minu
         )
 
 
-def test_results_are_consistent(small_run):
-    _, yr, _, _, _ = small_run
+def test_results_are_consistent(small_report):
+    _, report, _, _, _ = small_report
+    yr = report.year
     st = yr.stats_table()
     assert st.loc["flat", "Return [%]"] == 0.0
     # the naive expert is the expert's own table replayed with the delay
@@ -234,7 +242,7 @@ def test_results_are_consistent(small_run):
         yr.results["naive_seed0"].stats["Return [%]"]
         != yr.results["expert_seed0"].stats["Return [%]"]
     )
-    sweep = {(r["delay_s"], r["seed"]): r for r in yr.sweep.to_dict("records")}
+    sweep = {(r["delay_s"], r["seed"]): r for r in report.get("latency").table.to_dict("records")}
     # the sweep at the main delay reuses the main DIDA run and the report's numbers
     assert sweep[(10.0, "0")]["dida_return_pct"] == pytest.approx(
         yr.results["dida_seed0"].stats["Return [%]"]
@@ -281,13 +289,11 @@ def test_decomposition_and_intervals(small_run):
 
 
 def test_spread_table(small_run, eurusd_store, minute_prices):
-    from fxdelay.pipeline import spread_sensitivity
-    from fxdelay.reports.run import spread_pivot, spread_verdict
+    from fxdelay.studies.spreads import spread_pivot, spread_sensitivity, spread_verdict
 
     pipe, yr, _, _, root = small_run
-    t = spread_sensitivity(
-        SMALL, 2019, [0.1, 0.3], data_dir=eurusd_store, reports_root=root, progress=None, base=yr
-    )
+    quiet = Pipeline(SMALL, data_dir=eurusd_store, reports_root=root, progress=None)
+    t = spread_sensitivity(quiet, 2019, [0.1, 0.3], base=yr).table
     assert set(t["spread_pips"]) == {0.1, 0.3}
     assert set(t["policy"]) >= {"expert", "naive", "dida", "dida_minus_naive"}
     base = t[(t["spread_pips"] == 0.1) & (t["policy"] == "dida") & (t["seed"] == "0")]
@@ -296,11 +302,9 @@ def test_spread_table(small_run, eurusd_store, minute_prices):
     assert spread_pivot(t).shape[0] == 2 * 3  # two spreads x (two seeds + mean)
     assert "Return of the seed-mean policy" in spread_verdict(t) and "interval" in spread_verdict(t)
     with pytest.raises(ConfigError, match="non-negative"):
-        spread_sensitivity(SMALL, 2019, [0.1, -0.2], data_dir=eurusd_store, reports_root=root)
+        spread_sensitivity(quiet, 2019, [0.1, -0.2])
     # replay: the same actions at a higher cost can only earn less
-    r = spread_sensitivity(
-        SMALL, 2019, [0.1, 0.5], data_dir=eurusd_store, progress=None, base=yr, retrain=False
-    )
+    r = spread_sensitivity(quiet, 2019, [0.1, 0.5], base=yr, retrain=False).table
     assert set(r["mode"]) == {"replayed"}
     est = r[r["seed"] == "0"].pivot_table(index="policy", columns="spread_pips", values="estimate")
     tables = policy_tables(yr)
@@ -317,7 +321,7 @@ def test_second_run_reuses_everything(small_run, eurusd_store):
     assert any("training FQI" in m for m in messages)
     again: list[str] = []
     pipe = Pipeline(SMALL, data_dir=eurusd_store, reports_root=root, progress=again.append)
-    pipe.evaluate_year(2019)
+    evaluate_year(pipe, 2019)
     assert not any("training" in m or "iterations on" in m for m in again), again
     assert sum("reusing" in m for m in again) == 6  # experts, DIDA, 0-s imitators
     # a reloaded expert acts exactly as the one just trained
@@ -487,16 +491,17 @@ def test_both_imitators_side_by_side_and_reloaded_tables(small_run, eurusd_store
         SMALL, dida=DIDAConfig(iterations=3, imitator="extra-trees"), decompose=False
     )
     pipe = Pipeline(cfg, data_dir=eurusd_store, reports_root=root, progress=None)
-    yr = pipe.evaluate_year(2019)
-    assert yr.imitators is not None and set(yr.imitators) == {"extra-trees", "xgboost"}
-    out = write_year_report(pipe, yr, root / "2019-both", command="test")
+    report = year_report(pipe, YearRequest(2019))
+    yr, imitators = report.year, report.get("imitators")
+    assert imitators is not None and set(imitators.runs) == {"extra-trees", "xgboost"}
+    out = write_year_report(report.sections, root / "2019-both", command="test")
     table = pd.read_csv(out / "imitators.csv")
     assert sorted(set(table["imitator"])) == ["extra-trees", "xgboost"]
     assert len(table) == 2 * len(SMALL.seeds)
     assert table["agreement_own_path"].between(0.5, 1.0).all()
     # every row's numbers from the run's stored tables, replayed by the plain loop
     for _, row in table.iterrows():
-        run = yr.imitators[row["imitator"]][int(row["seed"])]
+        run = imitators.runs[row["imitator"]][int(row["seed"])]
         best = 1 + int(np.argmax([r["validation_return_pct"] for r in run.scores]))
         assert row["selected_iteration"] == run.selected == best
         d, _, pos = plain_replay(
@@ -507,7 +512,7 @@ def test_both_imitators_side_by_side_and_reloaded_tables(small_run, eurusd_store
     html = (out / "report.html").read_text()
     assert "Imitators side by side" in html and (out / "imitators_validation.png").is_file()
     market = pipe.market(2019)
-    for name, runs in yr.imitators.items():
+    for name, runs in imitators.runs.items():
         for run in runs.values():
             again = pipe.imitator_runs(run.config.seed)[name]  # read back from disk
             stored = again.action_table(2019)

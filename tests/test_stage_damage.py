@@ -18,15 +18,16 @@ from fxdelay.common.lock import resume_path
 from fxdelay.learning.expert import expert_dir
 from fxdelay.pipeline import Pipeline
 from fxdelay.reports import load_report, write_year_report
+from fxdelay.studies import YearRequest, evaluate_year, year_report
 
 
 @pytest.fixture(scope="module")
 def base(eurusd_store, tmp_path_factory):
     root = tmp_path_factory.mktemp("cache")
     pipe = Pipeline(TINY, data_dir=eurusd_store, reports_root=root, progress=None)
-    yr = pipe.evaluate_year(2019)
-    write_year_report(pipe, yr, root / "2019")
-    return pipe, yr, root
+    report = year_report(pipe, YearRequest(2019))
+    write_year_report(report.sections, root / "2019")
+    return pipe, report.year, root
 
 
 def _copy(base, tmp_path):
@@ -92,7 +93,7 @@ def test_damaged_file_rebuilds_the_stage_identically(base, tmp_path, case):
     again, dest, said = _copy(base, tmp_path)
     path = where(dest)
     damage(path)
-    yr2 = again.evaluate_year(2019)
+    yr2 = evaluate_year(again, 2019)
     notes = [m for m in said if "is damaged (" in m]
     assert len(notes) == 1, said
     assert str(path) in notes[0] and f"rebuilding {stage} seed 0" in notes[0]
@@ -178,7 +179,7 @@ def test_a_damaged_checkpoint_is_not_resumed_from(base, tmp_path, stop, bad, sta
     run._markets = pipe._markets
     run.say = _stop_at(stop, said)
     with pytest.raises(_Stop):
-        run.evaluate_year(2019)
+        evaluate_year(run, 2019)
     folder = _expert_folder(tmp_path) if stage == "FQI" else _dida_folder(tmp_path)
     ckpt = resume_path(folder)
     assert not folder.exists() and (ckpt / bad).is_file()
@@ -186,7 +187,7 @@ def test_a_damaged_checkpoint_is_not_resumed_from(base, tmp_path, stop, bad, sta
     said.clear()
     again = Pipeline(TINY, data_dir=pipe.data_dir, reports_root=tmp_path, progress=said.append)
     again._markets = pipe._markets
-    yr2 = again.evaluate_year(2019)
+    yr2 = evaluate_year(again, 2019)
     notes = [m for m in said if "is damaged (" in m]
     assert len(notes) == 1 and bad in notes[0] and f"{stage} starts over" in notes[0], said
     assert not any("resuming FQI after" in m or "resuming after" in m for m in said)

@@ -5,10 +5,18 @@ from __future__ import annotations
 import argparse
 import time
 
-from fxdelay.cli.common import add_run_options, command_line, run_config_from_args
+from fxdelay.cli.common import (
+    add_run_options,
+    add_runner_options,
+    command_line,
+    run_config_from_args,
+    runner_from_args,
+)
 from fxdelay.common.errors import ConfigError
-from fxdelay.pipeline import Pipeline, spread_sensitivity
-from fxdelay.reports.run import spread_verdict, write_year_report
+from fxdelay.pipeline import Pipeline
+from fxdelay.reports import write_year_report
+from fxdelay.studies import YearRequest, year_report
+from fxdelay.studies.spreads import MODES
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -44,12 +52,18 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--spread-mode",
-        choices=["retrain", "replay"],
+        choices=list(MODES),
         default="retrain",
         help="retrain: experts and DIDA trained per spread (default); replay: the main "
         "run's policies, actions unchanged, replayed at each spread (seconds)",
     )
     p.add_argument("--out", default=None, help="report folder (default <reports-dir>/<year>)")
+    g = p.add_argument_group(
+        "runner",
+        "the missing stages (seeds x delays x spreads) are trained as one grid first; with "
+        "ray, on a local instance or a cluster (the reports dir must be shared by its nodes)",
+    )
+    add_runner_options(g, "sequential", unit="stage", cpus="as many CPUs as its threads")
     p.set_defaults(func=_backtest)
 
 
@@ -64,27 +78,27 @@ def _backtest(a: argparse.Namespace) -> int:
         bad = [x for x in a.spreads if not x >= 0]
         if bad:
             raise ConfigError(f"--spreads must be non-negative numbers of pips, got {bad[0]:g}")
+    request = YearRequest(
+        a.year, tuple(a.delays or ()), tuple(a.spreads or ()), spread_mode=a.spread_mode
+    )
     pipe = Pipeline(cfg, a.data_dir, a.reports_dir)
-    yr = pipe.evaluate_year(a.year, a.delays)
-    if a.spreads:
-        yr.spreads = spread_sensitivity(
-            cfg,
-            a.year,
-            a.spreads,
-            data_dir=a.data_dir,
-            reports_root=a.reports_dir,
-            base=yr,
-            retrain=a.spread_mode == "retrain",
-        )
-    out = write_year_report(pipe, yr, a.out or pipe.root / str(a.year), command=command_line())
+    report = year_report(pipe, request, runner=runner_from_args(a))
+    out = write_year_report(
+        report.sections,
+        a.out or pipe.root / str(a.year),
+        title=f"fxdelay report {a.year}",
+        command=command_line(),
+        say=pipe.say,
+    )
+    yr = report.year
     print(
         yr.stats_table()[
             ["Return [%]", "Trades per Day", "Sharpe Ratio (daily, ann.)", "Max. Drawdown [%]"]
         ].to_string()
     )
-    if yr.comparison is not None:
-        print("\n".join(yr.comparison.sentences()))
-    if yr.spreads is not None:
-        print(spread_verdict(yr.spreads))
+    print("\n".join(yr.comparison.sentences()))
+    spreads = report.get("spreads")
+    if spreads is not None:
+        print(spreads.verdict)
     print(f"report: {out / 'report.html'}  ({time.perf_counter() - started:.0f} s)")
     return 0

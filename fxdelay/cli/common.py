@@ -11,7 +11,7 @@ from fxdelay.backtest.uncertainty import BootstrapConfig
 from fxdelay.common.errors import ConfigError
 from fxdelay.learning.dida import DIDAConfig
 from fxdelay.learning.fqi import FQIConfig, XGBParams
-from fxdelay.learning.imitators import imitator_names
+from fxdelay.learning.imitators import imitator_help, imitator_names
 from fxdelay.market.config import STATES, MarketConfig
 from fxdelay.market.prices import PRICE_MODELS
 from fxdelay.pipeline import RunConfig
@@ -28,6 +28,37 @@ def add_store_options(p: argparse.ArgumentParser) -> None:
         default=None,
         help="models and reports (default: $FXDELAY_REPORTS or ./reports)",
     )
+
+
+def add_runner_options(
+    p: argparse.ArgumentParser, default: str, unit: str = "job", cpus: str = "its threads"
+) -> None:
+    """--runner, --address and --num-cpus: how a grid of independent jobs runs (the
+    one runner registry, :func:`fxdelay.runners.make_runner`)."""
+    from fxdelay.runners import RUNNERS
+
+    p.add_argument(
+        "--runner",
+        choices=RUNNERS,
+        default=default,
+        help=f"how the {unit}s run: sequential (in process), ray (one Ray task per {unit}, "
+        f"{cpus}), auto (ray if installed) (default {default})",
+    )
+    p.add_argument(
+        "--address",
+        help="join an existing Ray cluster: 'auto' or HOST:PORT (default: start a local instance)",
+    )
+    p.add_argument(
+        "--num-cpus",
+        type=int,
+        help=f"CPUs of the local Ray instance, i.e. {unit}s at once (default: all cores)",
+    )
+
+
+def runner_from_args(a: argparse.Namespace):
+    from fxdelay.runners import make_runner
+
+    return make_runner(a.runner, address=a.address, num_cpus=a.num_cpus)
 
 
 def add_run_options(p: argparse.ArgumentParser) -> None:
@@ -129,9 +160,8 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
         "--imitator",
         choices=imitator_names(),
         default=D.dida.imitator,
-        help=f"DIDA's classifier (default {D.dida.imitator}): 'extra-trees' (Extra Trees, "
-        "refitted each iteration, as in the paper) or 'xgboost' (boosted trees continued "
-        "across iterations); README compares them",
+        help=f"DIDA's classifier (default {D.dida.imitator}): {imitator_help()}; README "
+        "compares them",
     )
     g.add_argument(
         "--beta",

@@ -12,6 +12,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from fxdelay.cli.common import add_runner_options, runner_from_args
 from fxdelay.common.errors import ConfigError
 
 HELP = """\
@@ -44,24 +45,7 @@ def _common(p: argparse.ArgumentParser) -> None:
 
 
 def _runner_args(p: argparse.ArgumentParser, default: str) -> None:
-    from fxdelay.runners import RUNNERS
-
-    p.add_argument(
-        "--runner",
-        choices=RUNNERS,
-        default=default,
-        help=f"how the trials run: sequential (in process), ray (one Ray task per trial, "
-        f"1 CPU each), auto (ray if installed) (default {default})",
-    )
-    p.add_argument(
-        "--address",
-        help="join an existing Ray cluster: 'auto' or HOST:PORT (default: start a local instance)",
-    )
-    p.add_argument(
-        "--num-cpus",
-        type=int,
-        help="CPUs of the local Ray instance, i.e. trials at once (default: all cores)",
-    )
+    add_runner_options(p, default, unit="trial", cpus="1 CPU each")
     p.add_argument(
         "--out",
         help="folder of this experiment (default <reports-dir>/control/<command>)",
@@ -344,7 +328,6 @@ def _run(args: argparse.Namespace) -> int:
     _threads(args)
     from fxdelay.common.paths import reports_dir
     from fxdelay.control.experiments import SweepConfig, run_sweep
-    from fxdelay.runners import make_runner
 
     reports = reports_dir(args.reports_dir)
     cfg = SweepConfig(
@@ -360,7 +343,7 @@ def _run(args: argparse.Namespace) -> int:
         experts_dir=args.experts_dir,
         expert_reports_dir=str(reports),
     )
-    runner = make_runner(args.runner, address=args.address, num_cpus=args.num_cpus)
+    runner = runner_from_args(args)
     root = Path(args.out) if args.out else reports / "control" / args.command
     for r in run_sweep(cfg, root, runner=runner, log=_log, report_only=args.report_only):
         print(_summary_line(r))

@@ -264,37 +264,7 @@ def _cmd_info(args: argparse.Namespace) -> int:
         raise DataError("--gap-minutes must be at least 1")
     info = store_info(args.symbol, data_dir=args.data_dir, gap_minutes=args.gap_minutes)
     if args.json:
-        payload = {
-            "symbol": info.symbol,
-            "data_dir": str(info.data_dir),
-            "years": info.years,
-            "total": info.total,
-            "first": info.first.isoformat() if info.first is not None else None,
-            "last": info.last.isoformat() if info.last is not None else None,
-            "has_spread": info.has_spread,
-            "counts": {str(y): [int(v) for v in row] for y, row in info.counts.iterrows()},
-            "gap_minutes": info.gap_minutes,
-            "gaps": [
-                {
-                    "last_bar": g.last_bar.isoformat(),
-                    "next_bar": g.next_bar.isoformat(),
-                    "minutes": g.minutes,
-                    "kind": g.kind,
-                }
-                for g in info.gaps
-            ],
-            "sources": info.sources,
-            "ticks": None
-            if info.ticks is None
-            else {
-                "total": info.ticks.total,
-                "first": info.ticks.first.isoformat(),
-                "last": info.ticks.last.isoformat(),
-                "median_spread": info.ticks.median_spread,
-                "days": {f"{d:%Y-%m-%d}": n for d, n in info.ticks.days.items()},
-            },
-        }
-        print(json.dumps(to_jsonable(payload), indent=2))
+        print(json.dumps(to_jsonable(info.to_dict()), indent=2))
     else:
         print(info.to_text())
     return 0

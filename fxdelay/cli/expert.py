@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from fxdelay.backtest.engine import run_backtest
 from fxdelay.cli.common import add_run_options, run_config_from_args
 from fxdelay.pipeline import Pipeline
 
@@ -76,62 +75,40 @@ def _train(a: argparse.Namespace) -> int:
 
 
 def _evaluate(a: argparse.Namespace) -> int:
+    from fxdelay.studies.experts import expert_backtests
+
     pipe = Pipeline(run_config_from_args(a), a.data_dir, a.reports_dir)
-    market = pipe.market(a.year)
-    for seed in pipe.config.seeds:
-        ex = pipe.expert(seed, train_missing=False)
-        table = ex.table(market)
-        for delay in sorted({0.0, pipe.config.market.delay_s}):
-            r = run_backtest(market, table, delay_s=delay)
-            print(
-                f"seed {seed} {a.year} delay {delay:g}s: return {r.stats['Return [%]']:+.2f} %, "
-                f"{r.stats['Trades per Day']:.1f} trades/day, Sharpe {r.stats['Sharpe Ratio (daily, ann.)']:.2f}"
-            )
+    for r in expert_backtests(pipe, a.year).itertuples():
+        print(
+            f"seed {r.seed} {a.year} delay {r.delay_s:g}s: return {r.return_pct:+.2f} %, "
+            f"{r.trades_per_day:.1f} trades/day, Sharpe {r.sharpe:.2f}"
+        )
     return 0
 
 
 def _search(a: argparse.Namespace) -> int:
-    from fxdelay.learning.search import (
-        Candidate,
-        best_candidate,
-        default_grid,
-        load_search,
-        run_search,
-        second_stage,
-        summarise,
-    )
+    from fxdelay.learning.search import best_candidate, load_search, save_search, two_stage_search
     from fxdelay.reports.search import plot_search
 
     cfg = run_config_from_args(a)
     pipe = Pipeline(cfg, a.data_dir, a.reports_dir)
     out = Path(a.out) if a.out else pipe.root / "fqi_search"
-    common = dict(
-        market=cfg.market,
-        fqi=cfg.fqi,
-        train_years=cfg.train_years,
-        validation_year=cfg.validation_year,
-        data_dir=a.data_dir,
-        progress=pipe.say,
-    )
     if a.summary_only:
         scores = load_search(out)
     else:
-        scores = run_search(default_grid(a.max_iterations), cfg.seeds, out, **common)
-        lead = best_candidate(summarise(scores, (4, 8, 12)))
-        leader = Candidate(
-            gamma=float(lead["gamma"]),
-            max_depth=int(lead["max_depth"]),
-            min_child_weight=float(lead["min_child_weight"]),
-            window=int(lead["window"]),
-            state=str(lead["state"]),
-            iterations=a.stage2_iterations,
+        scores = two_stage_search(
+            cfg.seeds,
+            out,
+            max_iterations=a.max_iterations,
+            stage2_iterations=a.stage2_iterations,
+            market=cfg.market,
+            fqi=cfg.fqi,
+            train_years=cfg.train_years,
+            validation_year=cfg.validation_year,
+            data_dir=a.data_dir,
+            progress=pipe.say,
         )
-        pipe.say(f"search stage 2 around {leader.setting} on seed {cfg.seeds[0]}")
-        stage2 = second_stage(leader, a.stage2_iterations)
-        scores = run_search(stage2, cfg.seeds[:1], out, **common)
-    summary = summarise(scores, (4, 8, 12))
-    scores.to_csv(out / "scores.csv", index=False)
-    summary.to_csv(out / "summary.csv", index=False)
+    summary = save_search(scores, out)
     plot_search(
         scores, summary, f"FQI search, scored on {cfg.validation_year} only", out / "search.png"
     )

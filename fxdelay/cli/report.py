@@ -8,6 +8,8 @@ from pathlib import Path
 
 from fxdelay.cli.common import add_run_options, run_config_from_args
 from fxdelay.pipeline import Pipeline
+from fxdelay.reports import draw
+from fxdelay.studies.heatmaps import POLICIES, policy_heatmap
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -19,9 +21,14 @@ def register(sub: argparse._SubParsersAction) -> None:
         description="Draw the actions of the expert or of a DIDA iteration on a year as a heatmap.",
     )
     add_run_options(h)
-    h.add_argument("--year", type=int, required=True)
-    h.add_argument("--policy", choices=["expert", "dida"], default="dida")
-    h.add_argument("--seed", type=int, default=0)
+    h.add_argument("--year", type=int, required=True, help="the year to draw")
+    h.add_argument(
+        "--policy",
+        choices=list(POLICIES),
+        default="dida",
+        help="the expert (without delay) or DIDA (under the delay)",
+    )
+    h.add_argument("--seed", type=int, default=0, help="the expert's / DIDA's seed (default 0)")
     h.add_argument(
         "--iteration", type=int, default=None, help="DIDA iteration (default: the selected one)"
     )
@@ -36,6 +43,6 @@ def _heatmap(a: argparse.Namespace) -> int:
     if a.seed not in cfg.seeds:
         cfg = dataclasses.replace(cfg, seeds=(a.seed,))
     pipe = Pipeline(cfg, a.data_dir, a.reports_dir)
-    out = pipe.policy_heatmap(a.year, a.policy, a.seed, a.iteration, Path(a.out) if a.out else None)
-    print(out)
+    fig = policy_heatmap(pipe, a.year, a.policy, a.seed, a.iteration)
+    print(draw(fig, Path(a.out) if a.out else pipe.root / fig.file))
     return 0

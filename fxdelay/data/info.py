@@ -41,6 +41,14 @@ class Gap:
     def minutes(self) -> int:
         return int((self.next_bar - self.last_bar) / pd.Timedelta(minutes=1))
 
+    def to_dict(self) -> dict:
+        return {
+            "last_bar": self.last_bar.isoformat(),
+            "next_bar": self.next_bar.isoformat(),
+            "minutes": self.minutes,
+            "kind": self.kind,
+        }
+
 
 @dataclass
 class TickInfo:
@@ -52,6 +60,15 @@ class TickInfo:
     last: pd.Timestamp | None
     total: int
     median_spread: float | None
+
+    def to_dict(self) -> dict:
+        return {
+            "total": self.total,
+            "first": _iso(self.first),
+            "last": _iso(self.last),
+            "median_spread": self.median_spread,
+            "days": {f"{d:%Y-%m-%d}": int(n) for d, n in self.days.items()},
+        }
 
     def to_text(self) -> list[str]:
         if not self.total:
@@ -85,6 +102,23 @@ class StoreInfo:
     gaps: list[Gap] = field(default_factory=list)
     sources: list[str] = field(default_factory=list)
     ticks: TickInfo | None = None
+
+    def to_dict(self) -> dict:
+        """Everything ``fxdelay data info --json`` prints: plain JSON types, times ISO 8601."""
+        return {
+            "symbol": self.symbol,
+            "data_dir": str(self.data_dir),
+            "years": [int(y) for y in self.years],
+            "total": int(self.total),
+            "first": _iso(self.first),
+            "last": _iso(self.last),
+            "has_spread": bool(self.has_spread),
+            "counts": {str(y): [int(v) for v in row] for y, row in self.counts.iterrows()},
+            "gap_minutes": self.gap_minutes,
+            "gaps": [g.to_dict() for g in self.gaps],
+            "sources": list(self.sources),
+            "ticks": None if self.ticks is None else self.ticks.to_dict(),
+        }
 
     def to_text(self) -> str:
         tick_lines = ["", *self.ticks.to_text()] if self.ticks is not None else []
@@ -124,6 +158,10 @@ class StoreInfo:
         else:
             out.append(f"No gaps longer than {self.gap_minutes} min outside weekend closures.")
         return "\n".join(out + tick_lines)
+
+
+def _iso(t: pd.Timestamp | None) -> str | None:
+    return t.isoformat() if t is not None else None
 
 
 def _human(minutes: int) -> str:

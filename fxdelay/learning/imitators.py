@@ -17,7 +17,9 @@ An imitator learns the expert's action from the delayed agent's augmented state
   last model holds every iteration, as a booster's prefixes do; otherwise only the
   selected iteration's model is kept).
 
-A new imitator is one class with those members and one line in :data:`IMITATORS`.
+A new imitator is one class with those members (and ``help``, one phrase for
+``--help``) and one line in :data:`IMITATORS` (or one :func:`register_imitator` call
+for a class defined elsewhere).
 Nothing outside this module tests an imitator's name.
 """
 
@@ -83,6 +85,7 @@ def joint_rows(x: np.ndarray, h: np.ndarray, n_pending: int) -> np.ndarray:
 @runtime_checkable
 class Imitator(Protocol):
     name: ClassVar[str]
+    help: ClassVar[str]  # one phrase for ``--help``
     # True: the last iteration's saved model holds every iteration (a booster's
     # prefixes); False: a run saves the selected iteration's model only
     saves_all_iterations: ClassVar[bool]
@@ -164,6 +167,7 @@ class BoostedImitator:
     """
 
     name: ClassVar[str] = "xgboost"
+    help: ClassVar[str] = "boosted trees continued across iterations"
     Params: ClassVar[type] = BoostedParams
     saves_all_iterations: ClassVar[bool] = True
     continues: ClassVar[bool] = True
@@ -339,6 +343,7 @@ class ExtraTreesImitator:
     """
 
     name: ClassVar[str] = "extra-trees"
+    help: ClassVar[str] = "Extra Trees, refitted each iteration, as in the paper"
     Params: ClassVar[type] = ExtraTreesParams
     saves_all_iterations: ClassVar[bool] = False
     continues: ClassVar[bool] = False
@@ -439,6 +444,20 @@ class ExtraTreesImitator:
 IMITATORS: dict[str, type] = {c.name: c for c in (ExtraTreesImitator, BoostedImitator)}
 
 
+def register_imitator(cls: type) -> type:
+    """Add an imitator class to the registry (usable as a class decorator): for an
+    imitator defined outside this module (a plug-in, a test)."""
+    if cls.name in IMITATORS:
+        raise ConfigError(f"imitator {cls.name!r} is already registered")
+    IMITATORS[cls.name] = cls
+    return cls
+
+
+def unregister_imitator(name: str) -> None:
+    """Remove an imitator added by :func:`register_imitator`."""
+    IMITATORS.pop(name, None)
+
+
 def imitator_class(name: str) -> type:
     try:
         return IMITATORS[name]
@@ -450,6 +469,11 @@ def imitator_class(name: str) -> type:
 
 def imitator_names() -> list[str]:
     return sorted(IMITATORS)
+
+
+def imitator_help() -> str:
+    """Every imitator with its one-phrase description, for ``--help``."""
+    return "; ".join(f"'{n}' ({IMITATORS[n].help})" for n in imitator_names())
 
 
 def default_params(name: str):
@@ -494,7 +518,10 @@ __all__ = [
     "describe_imitator",
     "history_features",
     "imitator_class",
+    "imitator_help",
     "imitator_names",
+    "register_imitator",
+    "unregister_imitator",
     "load_imitator",
     "make_imitator",
 ]

@@ -297,7 +297,47 @@ def best_candidate(summary: pd.DataFrame, min_seeds: int = 2) -> pd.Series:
     return ok.iloc[int(np.argmax(ok["score"].to_numpy()))]
 
 
+COUNTS = (4, 8, 12)  # the iteration counts each run is read off at
+
+
+def two_stage_search(
+    seeds: Sequence[int],
+    folder: Path,
+    *,
+    max_iterations: int = 12,
+    stage2_iterations: int = 6,
+    **common,
+) -> pd.DataFrame:
+    """The documented search (``fxdelay expert search``): stage 1 is
+    :func:`default_grid` on every seed; stage 2 is :func:`second_stage` around stage
+    1's leader (:func:`best_candidate` of its summary), on the first seed only.
+    ``common`` are :func:`run_search`'s keywords (market, FQI, years, store,
+    progress). Returns every score of both stages; checkpointed like ``run_search``."""
+    say = common.get("progress") or (lambda _m: None)
+    stage1 = run_search(default_grid(max_iterations), seeds, folder, **common)
+    lead = best_candidate(summarise(stage1, COUNTS))
+    leader = Candidate(
+        gamma=float(lead["gamma"]),
+        max_depth=int(lead["max_depth"]),
+        min_child_weight=float(lead["min_child_weight"]),
+        window=int(lead["window"]),
+        state=str(lead["state"]),
+        iterations=stage2_iterations,
+    )
+    say(f"search stage 2 around {leader.setting} on seed {seeds[0]}")
+    return run_search(second_stage(leader, stage2_iterations), seeds[:1], folder, **common)
+
+
+def save_search(scores: pd.DataFrame, folder: Path) -> pd.DataFrame:
+    """Write ``scores.csv`` and ``summary.csv`` into ``folder``; returns the summary."""
+    summary = summarise(scores, COUNTS)
+    scores.to_csv(Path(folder) / "scores.csv", index=False)
+    summary.to_csv(Path(folder) / "summary.csv", index=False)
+    return summary
+
+
 __all__ = [
+    "COUNTS",
     "Candidate",
     "PLATEAU",
     "best_candidate",
@@ -305,5 +345,7 @@ __all__ = [
     "second_stage",
     "load_search",
     "run_search",
+    "save_search",
     "summarise",
+    "two_stage_search",
 ]

@@ -17,7 +17,10 @@ seconds off the first 10 (a straight line continues). On the real data the FQI
 expert fed such interpolated states loses about 44 %/yr under a 10-s delay where it
 gains 5 % on honest ones, so no state, live or hindsight, is built from a fill.
 
-The models, resolved by name in :data:`PRICE_MODELS` and nowhere else:
+The models, resolved by name in :data:`PRICE_MODELS` and nowhere else (a new model is
+one class and one :func:`register_price_model` call with its :class:`PriceModelSpec`,
+whose flags tell callers what they need to know: which model is the line, which draws
+seeded paths, which is the real ticks):
 
 - ``linear``: the straight line from open to close (the default);
 - ``fine``: exact prices from ticks (the store's, or given), the bars' known price
@@ -73,7 +76,7 @@ def _split_offset(offset_s: float) -> tuple[int, float]:
     return whole, frac
 
 
-def _shift(x: np.ndarray, k: int) -> np.ndarray:
+def shift_bars(x: np.ndarray, k: int) -> np.ndarray:
     """``y[m] = x[m + k]``, the last value repeated past the end, the first before the start."""
     if k == 0:
         return x
@@ -87,9 +90,12 @@ def _shift(x: np.ndarray, k: int) -> np.ndarray:
     return out
 
 
-class _BarModel:
+class BarPriceModel:
     """A model that knows what minute bars reveal (the bar's open inside a bar) and
-    fills at ``_inside(grid, whole, frac)`` strictly inside a bar."""
+    fills at ``inside_fill(grid, whole, frac)`` strictly inside a bar: the bid at
+    fraction ``0 < frac < 1`` of bar ``m + whole`` for every grid minute ``m`` (build it
+    from the bars with :func:`shift_bars`). A new bar model subclasses this and
+    overrides ``inside_fill``."""
 
     name = "bar"
 
@@ -97,13 +103,13 @@ class _BarModel:
         whole, frac = _split_offset(offset_s)
         if frac == 0.0:
             if side == "known":
-                return _shift(grid.close, whole - 1)
-            return _shift(grid.open, whole)
+                return shift_bars(grid.close, whole - 1)
+            return shift_bars(grid.open, whole)
         if side == "known":
-            return _shift(grid.open, whole)
-        return self._inside(grid, whole, frac)
+            return shift_bars(grid.open, whole)
+        return self.inside_fill(grid, whole, frac)
 
-    def _inside(self, grid: MinuteGrid, whole: int, frac: float) -> np.ndarray:
+    def inside_fill(self, grid: MinuteGrid, whole: int, frac: float) -> np.ndarray:
         raise NotImplementedError
 
     def describe(self) -> dict:
@@ -111,15 +117,15 @@ class _BarModel:
 
 
 @dataclass(frozen=True)
-class LinearPriceModel(_BarModel):
+class LinearPriceModel(BarPriceModel):
     """Fills on the straight line from a bar's open to its close (the default); the
     price known inside a bar is its open, the last price a minute bar reveals by then."""
 
     name: str = "linear"
 
-    def _inside(self, grid: MinuteGrid, whole: int, frac: float) -> np.ndarray:
-        o = _shift(grid.open, whole)
-        c = _shift(grid.close, whole)
+    def inside_fill(self, grid: MinuteGrid, whole: int, frac: float) -> np.ndarray:
+        o = shift_bars(grid.open, whole)
+        c = shift_bars(grid.close, whole)
         return o + frac * (c - o)
 
 
@@ -207,7 +213,7 @@ def tick_targets(
 
 
 @dataclass(frozen=True)
-class CalibratedPriceModel(_BarModel):
+class CalibratedPriceModel(BarPriceModel):
     """Fill at fraction ``f`` of a bar: ``open + coef(f) . (close - open, high + low - 2 open)``.
 
     ``coef`` is ``(KNOTS + 1, 2)``: the least-squares fit at ``f = k / KNOTS`` (pinned
@@ -252,8 +258,8 @@ class CalibratedPriceModel(_BarModel):
     def predict(self, o, h, lo, c, frac: float) -> np.ndarray:
         return o + _features(o, h, lo, c) @ self.coef_at(frac)
 
-    def _inside(self, grid: MinuteGrid, whole: int, frac: float) -> np.ndarray:
-        o, h, lo, c = (_shift(a, whole) for a in (grid.open, grid.high, grid.low, grid.close))
+    def inside_fill(self, grid: MinuteGrid, whole: int, frac: float) -> np.ndarray:
+        o, h, lo, c = (shift_bars(a, whole) for a in (grid.open, grid.high, grid.low, grid.close))
         return self.predict(o, h, lo, c, frac)
 
     def describe(self) -> dict:
@@ -286,7 +292,7 @@ def bar_sigma(h: np.ndarray, lo: np.ndarray) -> np.ndarray:
 
 
 @dataclass
-class BridgePriceModel(_BarModel):
+class BridgePriceModel(BarPriceModel):
     """A seeded Brownian bridge per bar, through its open and close, with the bar's own
     variance; the paths of a grid are drawn once and reused for every offset, so the
     fills at 5 s and at 10 s lie on one path."""
@@ -301,14 +307,14 @@ class BridgePriceModel(_BarModel):
             self._paths[n] = standard_bridges(n, self.seed)
         return self._paths[n]
 
-    def _inside(self, grid: MinuteGrid, whole: int, frac: float) -> np.ndarray:
+    def inside_fill(self, grid: MinuteGrid, whole: int, frac: float) -> np.ndarray:
         b = self._bridges(len(grid))
         pos = frac * KNOTS
         k = min(int(pos), KNOTS - 1)
         w = pos - k
         z = (1 - w) * b[:, k].astype(np.float64) + w * b[:, k + 1]
-        o, h, lo, c = (_shift(a, whole) for a in (grid.open, grid.high, grid.low, grid.close))
-        return o + frac * (c - o) + bar_sigma(h, lo) * _shift(z, whole)
+        o, h, lo, c = (shift_bars(a, whole) for a in (grid.open, grid.high, grid.low, grid.close))
+        return o + frac * (c - o) + bar_sigma(h, lo) * shift_bars(z, whole)
 
     def describe(self) -> dict:
         return {"name": self.name, "seed": self.seed, "knots_s": 60 / KNOTS}
@@ -319,14 +325,32 @@ class BridgePriceModel(_BarModel):
 
 @dataclass(frozen=True)
 class PriceModelSpec:
-    """How to build one named model: ``needs`` says what data it takes beyond the grid
-    (``"ticks"``: ticks over the market's period; ``"calibration"``: bars and ticks of
-    the tick days to fit on)."""
+    """How to build one named model, and the facts callers need about it, so that no
+    caller tests a model's name.
+
+    :param needs: what data it takes beyond the grid (``"ticks"``: ticks over the
+        market's period; ``"calibration"``: bars and ticks of the tick days to fit on).
+    :param line: the reference model: stages train under it, and every other model is
+        measured against it (exactly one model is the line).
+    :param seeded: it draws random paths and takes a seed (``NAME:SEED``); a study shows
+        its spread over several seeds.
+    :param real: its prices are the real ticks: on the days that have them, it is the
+        truth the bar models are compared with (exactly one model is real).
+    """
 
     name: str
     help: str
     needs: str | None
     build: Callable[..., PriceModel]
+    line: bool = False
+    seeded: bool = False
+    real: bool = False
+
+    def with_seed(self, seed: int) -> str:
+        """The model's name with a path seed (``bridge:3``); only a seeded model has one."""
+        if not self.seeded:
+            raise ConfigError(f"price model {self.name!r} takes no seed")
+        return f"{self.name}:{int(seed)}"
 
 
 def _build_fine(seed, ticks: Ticks | None = None, **_) -> PriceModel:
@@ -348,29 +372,62 @@ def _build_calibrated(seed, calibration: CalibratedPriceModel | None = None, **_
     return calibration
 
 
-PRICE_MODELS: dict[str, PriceModelSpec] = {
-    s.name: s
-    for s in (
-        PriceModelSpec(
-            "linear", "straight line from open to close", None, lambda seed, **_: LinearPriceModel()
-        ),
-        PriceModelSpec(
-            "fine", "the store's ticks where they exist, else the bars", "ticks", _build_fine
-        ),
-        PriceModelSpec(
-            "calibrated",
-            "fill as a function of the bar's OHLC, fitted on ticks",
-            "calibration",
-            _build_calibrated,
-        ),
-        PriceModelSpec(
-            "bridge",
-            "seeded Brownian bridge through open and close (bridge:SEED)",
-            None,
-            lambda seed, **_: BridgePriceModel(seed=seed),
-        ),
+PRICE_MODELS: dict[str, PriceModelSpec] = {}
+
+
+def register_price_model(spec: PriceModelSpec) -> PriceModelSpec:
+    """Add a model to the registry (a new model is one class and one call here)."""
+    if spec.name in PRICE_MODELS:
+        raise ConfigError(f"price model {spec.name!r} is already registered")
+    PRICE_MODELS[spec.name] = spec
+    return spec
+
+
+def unregister_price_model(name: str) -> None:
+    """Remove a model registered by :func:`register_price_model` (tests, plug-ins)."""
+    if name in (LINE, REAL):
+        raise ConfigError(f"price model {name!r} is a reference and cannot be removed")
+    PRICE_MODELS.pop(name, None)
+
+
+register_price_model(
+    PriceModelSpec(
+        "linear",
+        "straight line from open to close",
+        None,
+        lambda seed, **_: LinearPriceModel(),
+        line=True,
     )
-}
+)
+register_price_model(
+    PriceModelSpec(
+        "fine",
+        "the store's ticks where they exist, else the bars",
+        "ticks",
+        _build_fine,
+        real=True,
+    )
+)
+register_price_model(
+    PriceModelSpec(
+        "calibrated",
+        "fill as a function of the bar's OHLC, fitted on ticks",
+        "calibration",
+        _build_calibrated,
+    )
+)
+register_price_model(
+    PriceModelSpec(
+        "bridge",
+        "seeded Brownian bridge through open and close (bridge:SEED)",
+        None,
+        lambda seed, **_: BridgePriceModel(seed=seed),
+        seeded=True,
+    )
+)
+#: the reference model's name (stages train under it) and the real ticks' name
+LINE: str = next(s.name for s in PRICE_MODELS.values() if s.line)
+REAL: str = next(s.name for s in PRICE_MODELS.values() if s.real)
 
 
 def parse_price_model(name: str) -> tuple[PriceModelSpec, int]:
@@ -382,8 +439,9 @@ def parse_price_model(name: str) -> tuple[PriceModelSpec, int]:
             f"unknown intra-bar price model {name!r}; choose one of {', '.join(PRICE_MODELS)} "
             "(bridge:SEED for another bridge seed)"
         )
-    if seed_text and base != "bridge":
-        raise ConfigError(f"price model {base!r} takes no seed (only bridge:SEED does)")
+    if seed_text and not spec.seeded:
+        seeded = [f"{n}:SEED" for n, s in PRICE_MODELS.items() if s.seeded]
+        raise ConfigError(f"price model {base!r} takes no seed (a seed is for {', '.join(seeded)})")
     try:
         seed = int(seed_text) if seed_text else 0
     except ValueError as exc:

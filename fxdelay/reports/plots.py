@@ -9,7 +9,6 @@ import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 
-from fxdelay.backtest.engine import BacktestResult
 from fxdelay.common.figures import finish
 
 _STYLE = {
@@ -26,14 +25,15 @@ def _kind(key: str) -> str:
     return key.split("_seed")[0]
 
 
-def plot_equity(results: Mapping[str, BacktestResult], title: str, path: Path) -> None:
-    """Daily equity in % of the invested amount, every policy and seed on one chart."""
+def plot_equity(daily: Mapping[str, pd.Series], title: str, path: Path) -> None:
+    """Daily equity in % of the invested amount (``daily``: policy key -> daily return
+    in %), every policy and seed on one chart."""
     fig = Figure(figsize=(10, 5), dpi=110)
     ax = fig.subplots()
-    for key, res in results.items():
+    for key, returns in daily.items():
         colour, label = _STYLE.get(_kind(key), ("black", key))
         seed = key.split("_seed")[1] if "_seed" in key else None
-        eq = res.daily.cumsum()
+        eq = returns.cumsum()
         ax.plot(
             eq.index,
             eq.to_numpy(),

@@ -4,6 +4,7 @@ the one registry that turns a runner name into a runner."""
 from __future__ import annotations
 
 import importlib.util
+import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -41,13 +42,14 @@ def is_finished(folder: Path) -> bool:
 
 
 def execute(job: Job, folder: Path) -> Any:
-    """Run one job with its thread budget (what each backend calls, in or out of process)."""
-    try:
-        import torch
+    """Run one job with its thread budget (what each backend calls, in or out of process).
 
+    The torch thread count is set only where torch is loaded (a job whose function
+    uses torch has imported it with its module): a job that never touches torch (the
+    trading stages) does not pay for importing it."""
+    torch = sys.modules.get("torch")
+    if torch is not None:
         torch.set_num_threads(job.threads)
-    except ImportError:  # pragma: no cover - torch is a dependency
-        pass
     return job.fn(job.config, folder)
 
 

@@ -1,0 +1,111 @@
+"""The decomposition of DIDA's margin over the naive expert: (a) what the delay costs,
+(b) what imitation alone gains, (c) what learning under the delay adds.
+
+The terms and their intervals are computed with the year's comparison
+(:func:`fxdelay.backtest.compare.compare_year`, where :data:`~fxdelay.backtest.compare.TERMS`
+defines them); (b) and (c) need the 0-s imitator, a DIDA run trained without delay and
+replayed naively under it, which :func:`imitator0_table` widens to the delay's histories.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+import pandas as pd
+
+from fxdelay.learning.dida import expand_to_histories
+from fxdelay.learning.dida_run import DIDARun
+from fxdelay.pipeline import Pipeline
+from fxdelay.studies.section import DataFile, Section
+
+if TYPE_CHECKING:
+    from fxdelay.studies.report import YearRequest
+    from fxdelay.studies.year import YearResults
+
+
+def imitator0_table(cache: Pipeline, run0: DIDARun, year: int, delay_s: float) -> np.ndarray:
+    """The 0-s imitator's table, widened to the pending actions of ``delay_s``: it
+    conditions on the last action only, as it was trained to."""
+    table = cache.dida_table(run0, year)
+    return expand_to_histories(table, cache.config.market.with_delay(delay_s).n_pending)
+
+
+COLUMNS = (
+    ("expert", "expert, no delay"),
+    ("naive", "expert naive"),
+    ("imitator0", "imitator@0 s, naive"),
+    ("dida", "DIDA"),
+    ("delay_cost", "(a) delay cost"),
+    ("imitation_effect", "(b) imitation effect"),
+    ("adaptation_effect", "(c) delay adaptation"),
+    ("dida_minus_naive", "DIDA - naive"),
+    ("dida_minus_expert", "DIDA - expert"),
+)
+
+BODY = """
+<p>(a) is what the delay costs the expert; (b) is what an imitator trained by the same DIDA
+procedure <em>without</em> delay gains over the naive expert when replayed naively under the
+delay (a different, cheaper policy, no latency knowledge); (c) is what training DIDA under the
+delay adds on top of that, i.e. latency won back. (b) + (c) = DIDA - naive. Columns are points
+of return, estimate [95 % interval].</p>
+<table><tr><th>seed</th>{% for label in labels %}<th>{{ label }}</th>{% endfor %}<th>DIDA iteration</th></tr>
+{% for row in rows %}<tr><td>{{ row.seed }}</td>{% for c in row.cells %}<td>
+{%- if c.bold %}<b>{% endif %}{{ c.text }}{% if c.p %}<br><small>p = {{ c.p }}</small>{% endif %}{% if c.bold %}</b>{% endif -%}
+</td>{% endfor %}<td>{{ row.iteration }}</td></tr>
+{% endfor %}</table>
+<p><small>Bold: p &lt; 0.05 (paired bootstrap on the same days). 'mean' is the seed-averaged
+policy with its day-bootstrap interval; 'mean ± std' is over the seeds' own numbers.</small></p>
+<ul>{% for s in sentences %}<li>{{ s }}</li>{% endfor %}</ul>
+"""
+
+
+@dataclass(frozen=True)
+class Decomposition:
+    """The per-seed table of returns and terms (as ``decomposition.csv`` holds it) and
+    the sentences that say which differences are more than noise."""
+
+    table: pd.DataFrame
+    sentences: tuple[str, ...]
+    selected: dict[str, int]  # seed -> DIDA's selected iteration
+    uncertainty: dict
+
+    @property
+    def section(self) -> Section:
+        cols = [(k, label) for k, label in COLUMNS if k in self.table.columns]
+        rows = []
+        for _, r in self.table.iterrows():
+            tag = str(r["seed"])
+            cells = []
+            for k, _ in cols:
+                p = r.get(f"{k} p", "")
+                shown = p not in ("", None) and tag != "mean ± std"
+                cells.append(
+                    {
+                        "text": str(r[k]),
+                        "p": p if shown else "",
+                        "bold": shown and float(p) < 0.05,
+                    }
+                )
+            rows.append({"seed": tag, "cells": cells, "iteration": self.selected.get(tag, "")})
+        return Section(
+            "Summary: returns with 95 % intervals, and what DIDA's margin is made of",
+            BODY,
+            {"labels": [label for _, label in cols], "rows": rows, "sentences": self.sentences},
+            files=(DataFile("decomposition.csv", self.table),),
+            payload={"uncertainty": self.uncertainty, "summary": list(self.sentences)},
+        )
+
+
+def decomposition(cache: Pipeline, yr: YearResults, request: YearRequest) -> Decomposition:
+    comp = yr.comparison
+    return Decomposition(
+        comp.per_seed_table(),
+        tuple(comp.sentences()),
+        {str(s): r.selected for s, r in yr.runs.items()},
+        comp.to_dict(),
+    )
+
+
+__all__ = ["Decomposition", "decomposition", "imitator0_table"]
