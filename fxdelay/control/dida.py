@@ -4,12 +4,15 @@ Each iteration runs the *delayed* sampling policy in the true process — the ex
 on the current state where β says so, else the imitator's action on the augmented state —
 records (augmented state, expert action on the true current state) pairs in a ring buffer
 that keeps the last ``buffer_iterations`` iterations, fits the feed-forward imitator on
-minibatches drawn by index, and scores the new policy. Defaults are the paper's (DESIGN.md §4).
+minibatches drawn by index, and scores the new policy. Defaults are the paper's (docs/design.md §4).
 """
 
 from __future__ import annotations
 
+import glob
+import json
 import os
+import pickle
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -21,7 +24,9 @@ import torch
 from gymnasium import spaces
 from torch import nn
 
+from fxdelay.common.checkpoint import Checkpoint
 from fxdelay.common.errors import ConfigError, ModelError
+from fxdelay.common.integrity import DamagedFileError, UnsafeFileError
 from fxdelay.common.manifest import to_jsonable
 from fxdelay.control.envs import (
     TaskSpec,
@@ -32,6 +37,7 @@ from fxdelay.control.envs import (
     train_seed,
 )
 from fxdelay.control.experts import Expert
+from fxdelay.control.imitation import IMITATIONS, Imitation, make_imitation, mlp
 from fxdelay.control.wrappers import DelayWrapper
 
 PENDULUM_ARCH = (100, 100, 10)
@@ -65,6 +71,11 @@ class DIDAConfig:
         (more envs amortise each network call over more steps).
     :param eval_episodes: test episodes per score (on held-out reset seeds).
     :param eval_every: score every this many iterations (and always the last one).
+    :param loss: the imitation step, a name of :data:`fxdelay.control.imitation.IMITATIONS`
+        (default ``"mse"``, ``"cross_entropy"`` on Discrete actions: the paper's); the
+        variants ``"critic"``, ``"gaussian"`` and ``"belief"`` are described there.
+    :param loss_weight: the variant's weight (critic term, KL scale, belief MSE; ``None``:
+        the variant's default).
     :param fit: ``"sgd"`` (Adam on minibatches, the paper's) or ``"lstsq"`` (the exact MSE
         minimiser, for a linear policy — ``net_arch=()`` — on unbounded Box actions; used by
         the exact-answer check, where collinear features make SGD slow to converge).
@@ -82,7 +93,8 @@ class DIDAConfig:
     n_envs: int = 50
     eval_episodes: int = 10
     eval_every: int = 1
-    loss: Literal["mse", "cross_entropy"] | None = None
+    loss: str | None = None
+    loss_weight: float | None = None
     fit: Literal["sgd", "lstsq"] = "sgd"
 
     def __post_init__(self) -> None:
@@ -105,6 +117,12 @@ class DIDAConfig:
             raise ConfigError("DIDA learning_rate and epochs must be > 0")
         if self.activation not in ("relu", "tanh"):
             raise ConfigError(f"activation must be relu or tanh, got {self.activation!r}")
+        if self.loss is not None and self.loss not in IMITATIONS:
+            raise ConfigError(
+                f"unknown DIDA loss {self.loss!r}; choose from {', '.join(IMITATIONS)}"
+            )
+        if self.loss_weight is not None and not self.loss_weight >= 0:
+            raise ConfigError(f"DIDA loss_weight must be >= 0, got {self.loss_weight}")
         if self.fit not in ("sgd", "lstsq"):
             raise ConfigError(f"fit must be sgd or lstsq, got {self.fit!r}")
         if self.fit == "lstsq" and self.net_arch:
@@ -144,7 +162,11 @@ class DelayedPolicy(nn.Module):
         action_space: spaces.Space,
         net_arch: tuple[int, ...],
         activation: str = "relu",
+        net: nn.Module | None = None,
     ) -> None:
+        """``net`` (from the imitation step, :mod:`fxdelay.control.imitation`) maps the
+        standardised input to the action's ``out_dim`` outputs, then any extra outputs;
+        default: the plain MLP of ``net_arch``."""
         super().__init__()
         self.action_space = action_space
         self.discrete = isinstance(action_space, spaces.Discrete)
@@ -158,14 +180,9 @@ class DelayedPolicy(nn.Module):
             )
         else:
             raise ConfigError(f"unsupported action space {type(action_space).__name__}")
-        act: type[nn.Module] = nn.ReLU if activation == "relu" else nn.Tanh
-        layers: list[nn.Module] = []
-        width = obs_dim
-        for h in net_arch:
-            layers += [nn.Linear(width, h), act()]
-            width = h
-        layers.append(nn.Linear(width, out_dim))
-        self.net = nn.Sequential(*layers)
+        self.out_dim = out_dim
+        self.net = net if net is not None else mlp(obs_dim, net_arch, out_dim, activation)
+        self._extra_out = False
         self.register_buffer("in_mean", torch.zeros(obs_dim))
         self.register_buffer("in_std", torch.ones(obs_dim))
         self.register_buffer("out_mean", torch.zeros(out_dim))
@@ -191,6 +208,8 @@ class DelayedPolicy(nn.Module):
         """:meth:`raw` on inputs already standardised (training standardises the buffer
         once per iteration instead of once per minibatch)."""
         h = self.net(z)
+        if self._extra_out:
+            h = h[..., : self.out_dim]
         return torch.tanh(h) if self.bounded else h
 
     def raw(self, x: torch.Tensor) -> torch.Tensor:
@@ -298,7 +317,47 @@ class DIDAResult:
         return max(float(h.score) for h in self.tested)  # type: ignore[arg-type]
 
 
-CHECKPOINT_VERSION = 1
+CHECKPOINT_VERSION = 2
+
+
+def read_checkpoint(path: Path) -> dict[str, Any]:
+    """A control DIDA checkpoint (:meth:`DIDA.save_checkpoint`) as ``{"identity", "state",
+    "tensors"}``, the tensors file checked against the SHA-256 in the index first.
+
+    Nothing in it is unpickled: the index is JSON, the tensors load with
+    ``torch.load(weights_only=True)``. A pickled checkpoint of an older fxdelay, or a
+    crafted one, raises :class:`~fxdelay.common.integrity.UnsafeFileError` naming the
+    file; a damaged one :class:`~fxdelay.common.integrity.DamagedFileError`.
+    """
+    path = Path(path)
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(4)
+    except OSError as exc:
+        raise DamagedFileError(path, f"unreadable: {exc.strerror or exc}") from None
+    if head.startswith((b"PK\x03\x04", b"\x80")):  # a torch zip or a raw pickle
+        raise UnsafeFileError(
+            path,
+            "a pickled checkpoint, from an older fxdelay or crafted: never unpickled; "
+            "delete it to start this run over",
+        )
+    ckpt = Checkpoint(path.parent, {"identity": None}, index=path.name)
+    saved = ckpt.read_any()
+    name = saved.state.get("tensors") if saved is not None else None
+    if saved is None or not isinstance(name, str):
+        raise ModelError(f"{path} is not a DIDA checkpoint this fxdelay wrote; delete it")
+    tensors_path = ckpt.path(name)
+    if name not in ckpt.files:
+        raise DamagedFileError(tensors_path, "not listed in the checkpoint's index")
+    try:
+        tensors = torch.load(tensors_path, weights_only=True, map_location="cpu")
+    except pickle.UnpicklingError:
+        raise UnsafeFileError(
+            tensors_path, "it holds objects only pickle could rebuild: never unpickled"
+        ) from None
+    except Exception as exc:  # a truncated or foreign file
+        raise DamagedFileError(tensors_path, f"torch cannot read it ({exc})"[:200]) from None
+    return {"identity": saved.identity["identity"], "state": saved.state, "tensors": tensors}
 
 
 class DIDA:
@@ -335,16 +394,29 @@ class DIDA:
         assert isinstance(obs_space, spaces.Box)
         self.obs_dim = int(np.prod(obs_space.shape))
         action_space = probe.action_space
-        self.policy = DelayedPolicy(self.obs_dim, action_space, cfg.net_arch, cfg.activation)
+        discrete = isinstance(action_space, spaces.Discrete)
+        self.imitation: Imitation = make_imitation(
+            cfg.loss or ("cross_entropy" if discrete else "mse"),
+            expert,
+            int(np.prod(probe.env.observation_space.shape)),
+            action_space,
+            cfg.loss_weight,
+        )
+        self.loss_fn: nn.Module = self.imitation.loss_fn  # the plain loss (MSE / CE)
+        out_dim = int(action_space.n) if discrete else int(np.prod(action_space.shape))
+        net = self.imitation.build_net(self.obs_dim, out_dim, cfg.net_arch, cfg.activation)
+        self.policy = DelayedPolicy(
+            self.obs_dim, action_space, cfg.net_arch, cfg.activation, net=net
+        )
+        self.policy._extra_out = self.imitation.extra_out > 0
         self.policy.eval()
-        loss = cfg.loss or ("cross_entropy" if self.policy.discrete else "mse")
-        if loss == "cross_entropy" and not self.policy.discrete:
-            raise ConfigError("cross_entropy loss needs a Discrete action space")
-        self.loss_fn: nn.Module = nn.CrossEntropyLoss() if loss == "cross_entropy" else nn.MSELoss()
         self.optimizer = self.make_optimizer(cfg.learning_rate)
-        label_dim = 1 if self.policy.discrete else int(np.prod(action_space.shape))
+        #: label columns of the expert's action; the imitation's extras follow them
+        self.label_dim = 1 if discrete else int(np.prod(action_space.shape))
         self.buffer = RingBuffer(
-            cfg.buffer_iterations * cfg.steps_per_iter, self.obs_dim, label_dim
+            cfg.buffer_iterations * cfg.steps_per_iter,
+            self.obs_dim,
+            self.label_dim + self.imitation.extra_dim,
         )
         self.rng = np.random.default_rng(self.seed)
         self.gen = torch.Generator().manual_seed(self.seed)
@@ -395,7 +467,12 @@ class DIDA:
                     shape1 = shape1 or (-1, *([1] * (actions.ndim - 1)))
                     use_expert = self.rng.random(n) < beta
                     actions = np.where(use_expert.reshape(shape1), labels, actions)
-            self.buffer.add(self._obs[:take], labels[:take])
+            extras = self.imitation.extras(true[:take])
+            if extras is None:
+                self.buffer.add(self._obs[:take], labels[:take])
+            else:
+                rows = np.concatenate([labels[:take].reshape(take, -1), extras], axis=1)
+                self.buffer.add(self._obs[:take], rows)
             collected += take
             for i in range(take):
                 o, _, term, trunc, info = self.envs[i].step(actions[i])
@@ -418,21 +495,24 @@ class DIDA:
         t0 = time.perf_counter()
         if not self._normalised:
             n = self.buffer.size
-            self.policy.fit_normalisation(self.buffer.obs_t[:n], self.buffer.labels_t[:n])
+            self.policy.fit_normalisation(
+                self.buffer.obs_t[:n], self.buffer.labels_t[:n, : self.label_dim]
+            )
             self._normalised = True
         if cfg.fit == "lstsq":
             return self._fit_lstsq(), time.perf_counter() - t0
         size = self.buffer.size
         n_steps = max(1, int(cfg.epochs * size / cfg.batch_size))
         z_all = self.policy.standardise(self.buffer.obs_t[:size])
-        y_all = self.policy.target(self.buffer.labels_t[:size])
+        y_all = self.policy.target(self.buffer.labels_t[:size, : self.label_dim])
+        e_all = self.buffer.labels_t[:size, self.label_dim :]
         idx_all = torch.randint(size, (n_steps, cfg.batch_size), generator=self.gen)
         self.policy.train()
         total = torch.zeros(())
-        raw, loss_fn, opt = self.policy.raw_standardised, self.loss_fn, self.optimizer
+        policy, loss_of, opt = self.policy, self.imitation.loss, self.optimizer
         for k in range(n_steps):
             idx = idx_all[k]
-            loss = loss_fn(raw(z_all[idx]), y_all[idx])
+            loss = loss_of(policy, z_all[idx], y_all[idx], e_all[idx])
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
@@ -447,7 +527,7 @@ class DIDA:
             raise ConfigError("fit='lstsq' needs an unbounded Box action space")
         n = self.buffer.size
         x = (self.buffer.obs_t[:n].double() - pol.in_mean.double()) / pol.in_std.double()
-        y = pol.target(self.buffer.labels_t[:n]).double()
+        y = pol.target(self.buffer.labels_t[:n, : self.label_dim]).double()
         a = torch.cat([x, torch.ones(n, 1, dtype=torch.float64)], dim=1)
         w = torch.linalg.lstsq(a, y).solution
         layer = pol.net[-1]
@@ -524,27 +604,39 @@ class DIDA:
         return {"task": to_jsonable(self.task), "config": config, "seed": self.seed}
 
     def state_dict(self) -> dict[str, Any]:
-        """Everything the next iteration depends on, plus the curve so far."""
-        return {
+        """Everything the next iteration depends on, plus the curve so far, in two parts:
+        ``"tensors"`` (weights, optimiser, buffer rows, torch generator: a torch file that
+        loads with ``weights_only=True``) and ``"state"`` (plain JSON: the counters, the
+        numpy generator's state, the curve)."""
+        buf = self.buffer.state_dict()
+        tensors = {
+            "policy": self.policy.state_dict(),
+            "optimizer": self.optimizer.state_dict(),
+            "buffer_obs": torch.from_numpy(buf["obs"]),
+            "buffer_labels": torch.from_numpy(buf["labels"]),
+            "torch_gen": self.gen.get_state(),
+        }
+        state = {
             "version": CHECKPOINT_VERSION,
-            "identity": self._identity(),
             "iteration": self.iteration,
             "env_steps": self.env_steps,
             "normalised": self._normalised,
-            "policy": self.policy.state_dict(),
-            "optimizer": self.optimizer.state_dict(),
-            "buffer": self.buffer.state_dict(),
+            "buffer_pos": buf["pos"],
+            "buffer_size": buf["size"],
             "numpy_rng": self.rng.bit_generator.state,
-            "torch_gen": self.gen.get_state(),
             "history": [to_jsonable(h) for h in self.history],
         }
+        return {"identity": self._identity(), "state": state, "tensors": tensors}
 
-    def load_state_dict(self, state: dict[str, Any]) -> None:
+    def load_state_dict(self, saved: dict[str, Any]) -> None:
+        state, tensors = saved["state"], saved["tensors"]
         if state.get("version") != CHECKPOINT_VERSION:
             raise ModelError("checkpoint was written by another version of fxdelay; delete it")
-        saved = state["identity"]
-        saved["config"].pop("iterations", None)
-        if saved != self._identity():
+        identity = dict(saved["identity"])
+        identity["config"] = {k: v for k, v in identity["config"].items() if k != "iterations"}
+        if json.dumps(to_jsonable(identity), sort_keys=True) != json.dumps(
+            to_jsonable(self._identity()), sort_keys=True
+        ):
             raise ModelError(
                 "checkpoint belongs to a different task, config or seed; delete it or change "
                 "the output folder"
@@ -557,28 +649,55 @@ class DIDA:
         self.iteration = int(state["iteration"])
         self.env_steps = int(state["env_steps"])
         self._normalised = bool(state["normalised"])
-        self.policy.load_state_dict(state["policy"])
-        self.optimizer.load_state_dict(state["optimizer"])
-        self.buffer.load_state_dict(state["buffer"])
+        self.policy.load_state_dict(tensors["policy"])
+        self.optimizer.load_state_dict(tensors["optimizer"])
+        self.buffer.load_state_dict(
+            {
+                "obs": tensors["buffer_obs"].numpy(),
+                "labels": tensors["buffer_labels"].numpy(),
+                "pos": state["buffer_pos"],
+                "size": state["buffer_size"],
+            }
+        )
         self.rng.bit_generator.state = state["numpy_rng"]
-        self.gen.set_state(state["torch_gen"])
+        self.gen.set_state(tensors["torch_gen"])
         self.history = [
             IterationResult(**{**h, "scores": tuple(h["scores"])}) for h in state["history"]
         ]
 
     def save_checkpoint(self, path: Path) -> None:
-        """Write :meth:`state_dict` via a temporary file and a rename (never half a file)."""
+        """Save :meth:`state_dict` through :class:`fxdelay.common.checkpoint.Checkpoint`:
+        the tensors in ``<stem>.it<k><suffix>`` beside ``path``, then ``path`` itself, the
+        JSON index naming that file with its SHA-256 (written last, atomically), then the
+        previous iteration's tensors are deleted. A kill at any instant leaves a whole
+        checkpoint."""
+        path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f".{path.name}.tmp")
-        torch.save(self.state_dict(), tmp)
-        os.replace(tmp, path)
+        saved = self.state_dict()
+        ckpt = self._checkpoint(path)
+        suffix = path.suffix or ".pt"
+        name = f"{path.stem}.it{self.iteration:04d}{suffix}"
+        tmp = ckpt.path(f".{name}.tmp")
+        torch.save(saved["tensors"], tmp)
+        os.replace(tmp, ckpt.path(name))
+        old = [
+            p for p in path.parent.glob(f"{glob.escape(path.stem)}.it*{suffix}") if p.name != name
+        ]
+        ckpt.commit({**saved["state"], "tensors": name}, written=[name])
+        for p in old:  # only once the index names the new file
+            p.unlink(missing_ok=True)
 
     def load_checkpoint(self, path: Path) -> None:
+        """Resume from the checkpoint at ``path`` (:func:`read_checkpoint`: nothing in it
+        is unpickled)."""
+        saved = read_checkpoint(path)
         try:
-            state = torch.load(path, weights_only=False)
-        except Exception as exc:  # a truncated or foreign file
-            raise ModelError(f"cannot read DIDA checkpoint {path}: {exc}") from exc
-        self.load_state_dict(state)
+            self.load_state_dict(saved)
+        except (KeyError, TypeError, ValueError, AttributeError, RuntimeError) as exc:
+            raise DamagedFileError(path, f"its state is malformed ({exc})"[:200]) from None
+
+    def _checkpoint(self, path: Path) -> Checkpoint:
+        return Checkpoint(path.parent, {"identity": self._identity()}, index=path.name)
 
     def save(self, path: Path) -> None:
         path.parent.mkdir(parents=True, exist_ok=True)

@@ -161,8 +161,8 @@ never used to choose anything (the FQI settings came from a search scored on
 {{ cfg.validation_year }} only, see <code>fxdelay expert search</code>).
 Returns are simple, in % of the invested amount, spread included.
 The default spread is {{ m.spread }} price units; real Dukascopy quotes for two 2019 days have
-a median spread of 0.30 pip over 07-17 UTC, so see the spread table for what the edge is
-worth at realistic costs.</p>
+a median spread of 0.30 pip over 07-17 UTC (docs/design.md §7), so see the spread table for
+what the edge is worth at realistic costs.</p>
 """
 
 
