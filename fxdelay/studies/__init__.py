@@ -43,7 +43,10 @@ section's files and payload, draws its figures and renders its body. If the stud
 needs a setting the user chooses, put it in ``YearRequest.options`` (or a field of
 ``YearRequest``) and add the option to ``fxdelay/cli/backtest.py``. A study that adds
 policies to the year's own table (so they get intervals and terms beside DIDA's)
-passes a :data:`~fxdelay.studies.year.PolicySource` to ``year_report(..., extra=...)``.
+writes a :data:`~fxdelay.studies.year.PolicySource` (``(cache, year, seed, market) ->
+[Policy, ...]``, keys ``<kind>_seed<k>``) and adds it to
+:data:`fxdelay.studies.report.POLICIES` (a new kind and its terms are
+:data:`fxdelay.backtest.compare.KINDS` and ``TERMS`` entries).
 A section that needs a new kind of figure adds a
 :class:`~fxdelay.studies.section.Figure` subclass and its drawing in
 ``fxdelay/reports/figures.py``.

@@ -72,6 +72,12 @@ SECTIONS: tuple[Study, ...] = (
 )
 
 
+#: Policies every seed adds to the year's own table, after DIDA (and the 0-s imitator),
+#: so they get their intervals, paired tests and terms beside DIDA's: each entry is a
+#: :data:`~fxdelay.studies.year.PolicySource`, one line here per study that adds some.
+POLICIES: tuple[year_study.PolicySource, ...] = ()
+
+
 @dataclass(frozen=True)
 class YearReport:
     """A year's results and every study's result, by the study's name (the report
@@ -107,11 +113,12 @@ def year_report(
     cache: Pipeline,
     request: YearRequest,
     sections: Sequence[Study] | None = None,
-    extra: Sequence[year_study.PolicySource] = (),
+    extra: Sequence[year_study.PolicySource] | None = None,
     runner: Runner | None = None,
 ) -> YearReport:
-    """Evaluate ``request.year`` on the cache, then run every entry of ``sections``
-    (default :data:`SECTIONS`, read at call time).
+    """Evaluate ``request.year`` on the cache with the policies of ``extra`` (default
+    :data:`POLICIES`), then run every entry of ``sections`` (default :data:`SECTIONS`;
+    both read at call time).
 
     With a ``runner``, the stages of :func:`plan` are first trained as one grid on it
     (a Ray cluster spreads the seeds x delays x spreads); without one, each stage is
@@ -119,7 +126,7 @@ def year_report(
     same, so are the numbers."""
     if runner is not None:
         cache.train(plan(cache, request, sections), runner)
-    yr = year_study.evaluate_year(cache, request.year, extra)
+    yr = year_study.evaluate_year(cache, request.year, POLICIES if extra is None else extra)
     out: dict[str, StudyResult] = {}
     for study in SECTIONS if sections is None else sections:
         res = study(cache, yr, request)
@@ -129,6 +136,7 @@ def year_report(
 
 
 __all__ = [
+    "POLICIES",
     "SECTIONS",
     "Study",
     "StudyResult",
