@@ -26,6 +26,7 @@ from fxdelay.common.manifest import config_hash
 from fxdelay.common.paths import data_dir as store_dir
 from fxdelay.common.paths import reports_dir
 from fxdelay.common.stage import load_or_build
+from fxdelay.learning.delayed_fqi import delayed_fqi_config
 from fxdelay.learning.dida import DIDAConfig
 from fxdelay.learning.dida_run import (
     DIDARun,
@@ -37,6 +38,7 @@ from fxdelay.learning.dida_run import (
 from fxdelay.learning.expert import Expert, ExpertConfig, expert_dir, load_expert, train_expert
 from fxdelay.learning.fqi import FQIConfig
 from fxdelay.market.config import MarketConfig
+from fxdelay.market.label_worlds import check_trainable
 from fxdelay.market.market import Market, build_market
 from fxdelay.market.prices import LINE
 from fxdelay.runners import Job, Runner, SequentialRunner
@@ -63,8 +65,12 @@ class RunConfig:
     # naively under the delay. One more full DIDA run per seed.
     decompose: bool = True
     bootstrap: BootstrapConfig = field(default_factory=BootstrapConfig)
+    # The price DIDA's expert sees at the fill instant when it labels
+    # (fxdelay.market.label_worlds): "bars" (the bar's open), "bridge[:SEED]" or "line"
+    label_world: str = "bars"
 
     def __post_init__(self) -> None:
+        check_trainable(self.label_world)  # one sentence for an unknown or tick-only world
         if self.validation_year in self.train_years:
             raise ConfigError(f"validation year {self.validation_year} is also a training year")
         if not self.seeds:
@@ -101,7 +107,9 @@ class RunConfig:
         dida = self.dida
         if delay != self.market.delay_s and not full:
             dida = dataclasses.replace(dida, iterations=min(dida.iterations, self.sweep_iterations))
-        return DIDARunConfig(self.expert, dida, delay, seed)
+        # at 0 s the fill is at the bar boundary, where no world has moved: one run serves all
+        world = self.label_world if delay > 0 else "bars"
+        return DIDARunConfig(self.expert, dida, delay, seed, world)
 
 
 @dataclass(frozen=True)
@@ -248,6 +256,44 @@ class Pipeline:
         )
         self._experts[seed] = expert
         return expert
+
+    def delayed_fqi(
+        self,
+        seed: int,
+        delay_s: float | None = None,
+        price_model: str = LINE,
+        fqi: FQIConfig | None = None,
+    ) -> Expert:
+        """Delayed FQI of ``seed`` (:mod:`fxdelay.learning.delayed_fqi`): FQI on the
+        bar-close states, rewards paid at the fills ``delay_s`` later under
+        ``price_model``, its iteration chosen on the validation year under the same fills;
+        the expert's FQI settings unless ``fqi`` (e.g. from the 2018 search) is given.
+        Reused when whole, rebuilt when damaged, trained when missing."""
+        delay = self.config.market.delay_s if delay_s is None else float(delay_s)
+        cfg = delayed_fqi_config(self.config.expert, delay, price_model, fqi)
+        tag = f"delayed FQI seed {seed} delay {delay:g}s ({price_model} fills)"
+
+        def build() -> Expert:
+            self.say(
+                f"{tag}: training on {list(cfg.train_years)}, selecting on {cfg.validation_year}"
+            )
+            return train_expert(
+                cfg,
+                seed,
+                self.market(cfg.train_years, price_model=price_model, train=True),
+                self.market(cfg.validation_year, price_model=price_model, train=True),
+                self.root,
+                progress=self.say,
+            )
+
+        def load(f: Path, man: dict) -> Expert:
+            model = load_expert(f, expect=cfg, manifest=man)
+            self.say(f"{tag}: reusing {f} (iteration {model.iteration})")
+            return model
+
+        return load_or_build(
+            expert_dir(self.root, cfg, seed), what=tag, load=load, build=build, say=self.say
+        )
 
     def dida(
         self, seed: int, delay_s: float | None = None, retrain: bool = False, full: bool = False

@@ -23,7 +23,7 @@ from fxdelay.studies.report import plan
 GRID = RunConfig(
     market=MarketConfig(session_start="07:00", session_end="08:00"),
     fqi=FQIConfig(iterations=2, xgb=XGBParams(n_estimators=10, min_child_weight=200, nthread=1)),
-    dida=DIDAConfig(iterations=2, params=BoostedParams(rounds=4, threads=1)),
+    dida=DIDAConfig(iterations=2, imitator="xgboost", params=BoostedParams(rounds=4, threads=1)),
     train_years=(2016,),
     validation_year=2018,
     seeds=(0, 1),

@@ -37,11 +37,14 @@ COLUMNS = (
     ("naive", "expert naive"),
     ("imitator0", "imitator@0 s, naive"),
     ("dida", "DIDA"),
+    ("dfqi", "delayed FQI"),
     ("delay_cost", "(a) delay cost"),
     ("imitation_effect", "(b) imitation effect"),
     ("adaptation_effect", "(c) delay adaptation"),
+    ("dfqi_minus_naive", "(d) delayed FQI - naive"),
     ("dida_minus_naive", "DIDA - naive"),
     ("dida_minus_expert", "DIDA - expert"),
+    ("dida_minus_dfqi", "DIDA - delayed FQI"),
 )
 
 BODY = """
@@ -73,7 +76,14 @@ class Decomposition:
 
     @property
     def section(self) -> Section:
+        known = dict(COLUMNS)
+        # the headers this table knows, in its order; a kind or term added later by its key
         cols = [(k, label) for k, label in COLUMNS if k in self.table.columns]
+        cols += [
+            (k, k)
+            for k in self.table.columns
+            if k not in known and k != "seed" and not str(k).endswith(" p")
+        ]
         rows = []
         for _, r in self.table.iterrows():
             tag = str(r["seed"])

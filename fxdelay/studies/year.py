@@ -171,7 +171,7 @@ def overview(cache: Pipeline, yr: YearResults, request: YearRequest) -> View:
     cfg, m = yr.config, yr.market
     title = (
         f"{cfg.market.symbol} {yr.year}: what a {cfg.market.delay_s:g}-second delay costs, "
-        "and what DIDA wins back"
+        "and whether learning under it recovers any"
     )
     context = {
         "cfg": cfg,
