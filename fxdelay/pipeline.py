@@ -11,8 +11,6 @@ backtests, a latency sweep, the spread table, ...) is a study in
 from __future__ import annotations
 
 import dataclasses
-import sys
-import time
 import weakref
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -25,6 +23,7 @@ from fxdelay.common.errors import ConfigError, ModelError
 from fxdelay.common.manifest import config_hash
 from fxdelay.common.paths import data_dir as store_dir
 from fxdelay.common.paths import reports_dir
+from fxdelay.common.progress import stderr_line
 from fxdelay.common.stage import load_or_build
 from fxdelay.learning.delayed_fqi import delayed_fqi_config
 from fxdelay.learning.dida import DIDAConfig
@@ -43,9 +42,7 @@ from fxdelay.market.market import Market, build_market
 from fxdelay.market.prices import LINE
 from fxdelay.runners import Job, Runner, SequentialRunner
 
-
-def _stderr(msg: str) -> None:
-    print(f"[{time.strftime('%H:%M:%S')}] {msg}", file=sys.stderr, flush=True)
+_stderr = stderr_line  # timestamped lines on stderr; a bar on a terminal (common.progress)
 
 
 @dataclass(frozen=True)
