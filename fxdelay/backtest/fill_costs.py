@@ -10,6 +10,7 @@ alone. Returns are in basis points of the invested amount (1 bp = 0.01 %).
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
@@ -17,13 +18,16 @@ import pandas as pd
 from fxdelay.backtest.engine import rollout, step_rewards
 from fxdelay.market.market import Market
 
+if TYPE_CHECKING:  # scipy is imported only when intervals are computed
+    from fxdelay.backtest.uncertainty import BootstrapConfig
+
 
 def day_returns_bp(market: Market, policy: np.ndarray, delay_s: float) -> np.ndarray:
     """``(D,)`` return of each session day in bp of the invested amount."""
     policy = np.asarray(policy)
     actions = rollout(policy, market.config.n_pending)[0] if policy.ndim == 3 else policy
     ret, cost = market.returns_and_costs(delay_s)
-    return step_rewards(actions, ret, cost)[2].sum(axis=1) * 1e4
+    return np.asarray(step_rewards(actions, ret, cost)[2].sum(axis=1) * 1e4)
 
 
 def block_returns_bp(
@@ -37,14 +41,14 @@ def block_returns_bp(
     r = step_rewards(actions, ret, cost)[2][days] * 1e4
     if market.steps % block_steps:
         raise ValueError(f"{block_steps} does not divide the {market.steps} steps of a day")
-    return r.reshape(len(days), -1, block_steps).sum(axis=2).ravel()
+    return np.asarray(r.reshape(len(days), -1, block_steps).sum(axis=2).ravel())
 
 
 def compare_fill_models(
     line: Market,
     models: Mapping[str, Market],
     policies: Mapping[str, tuple[np.ndarray, float]],
-    boot,
+    boot: BootstrapConfig,
     days: Sequence[pd.Timestamp] | None = None,
 ) -> pd.DataFrame:
     """Each policy's return under the line and under each of ``models``, with the paired

@@ -5,13 +5,8 @@ from __future__ import annotations
 import argparse
 import time
 
-from fxdelay.cli.common import (
-    add_run_options,
-    add_runner_options,
-    command_line,
-    run_config_from_args,
-    runner_from_args,
-)
+from fxdelay.cli.common import add_run_options, command_line, run_config_from_args
+from fxdelay.cli.options import add_runner_options, runner_from_args
 from fxdelay.common.errors import ConfigError
 from fxdelay.pipeline import Pipeline
 from fxdelay.reports import write_year_report

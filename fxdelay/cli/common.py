@@ -8,6 +8,7 @@ import shlex
 import sys
 
 from fxdelay.backtest.uncertainty import BootstrapConfig
+from fxdelay.cli.options import add_delay_option
 from fxdelay.common.errors import ConfigError
 from fxdelay.learning.dida import DIDAConfig
 from fxdelay.learning.fqi import FQIConfig, XGBParams
@@ -31,37 +32,6 @@ def add_store_options(p: argparse.ArgumentParser) -> None:
     )
 
 
-def add_runner_options(
-    p: argparse.ArgumentParser, default: str, unit: str = "job", cpus: str = "its threads"
-) -> None:
-    """--runner, --address and --num-cpus: how a grid of independent jobs runs (the
-    one runner registry, :func:`fxdelay.runners.make_runner`)."""
-    from fxdelay.runners import RUNNERS
-
-    p.add_argument(
-        "--runner",
-        choices=RUNNERS,
-        default=default,
-        help=f"how the {unit}s run: sequential (in process), ray (one Ray task per {unit}, "
-        f"{cpus}), auto (ray if installed) (default {default})",
-    )
-    p.add_argument(
-        "--address",
-        help="join an existing Ray cluster: 'auto' or HOST:PORT (default: start a local instance)",
-    )
-    p.add_argument(
-        "--num-cpus",
-        type=int,
-        help=f"CPUs of the local Ray instance, i.e. {unit}s at once (default: all cores)",
-    )
-
-
-def runner_from_args(a: argparse.Namespace):
-    from fxdelay.runners import make_runner
-
-    return make_runner(a.runner, address=a.address, num_cpus=a.num_cpus)
-
-
 def add_run_options(p: argparse.ArgumentParser) -> None:
     add_store_options(p)
     g = p.add_argument_group("market")
@@ -71,12 +41,7 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
         default=str(D.market.spread),
         help="constant spread in price units (default 1e-5 = 0.1 pip), or 'data' for the store's column",
     )
-    g.add_argument(
-        "--delay",
-        type=float,
-        default=D.market.delay_s,
-        help="execution delay in seconds (default 10)",
-    )
+    add_delay_option(g, "s", D.market.delay_s, "execution delay in seconds (default 10)")
     g.add_argument(
         "--session",
         default=f"{D.market.session_start}-{D.market.session_end}",

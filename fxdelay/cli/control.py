@@ -11,7 +11,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from fxdelay.cli.common import add_runner_options, runner_from_args
+from fxdelay.cli.options import add_delay_option, add_runner_options, runner_from_args
 from fxdelay.common.errors import ConfigError
 from fxdelay.common.progress import plain_stderr
 
@@ -170,7 +170,7 @@ def register(subparsers: Any) -> None:
     tr.set_defaults(func=_expert_train)
     ev = exs.add_parser("eval", help="expert undelayed, naive under the delay, and random")
     ev.add_argument("--env", required=True, help="Gymnasium env id")
-    ev.add_argument("--delay", type=float, default=5.0, help="delay in steps (default 5)")
+    add_delay_option(ev, "steps", 5.0, "delay in environment steps (default 5)")
     _eval_args(ev, [0])
     _expert_args(ev)
     _runner_args(ev, "sequential")
@@ -180,7 +180,7 @@ def register(subparsers: Any) -> None:
 
     d = sub.add_parser("dida", help="DIDA (+ baselines) at one delay")
     d.add_argument("--env", default="Pendulum-v1", help="Gymnasium env id (default Pendulum-v1)")
-    d.add_argument("--delay", type=float, default=5.0, help="delay in steps (default 5)")
+    add_delay_option(d, "steps", 5.0, "delay in environment steps (default 5)")
     d.add_argument("--noise", help="action noise on the env (see `noise --help`; default none)")
     d.add_argument(
         "--baselines",
@@ -201,7 +201,7 @@ def register(subparsers: Any) -> None:
         "--name", required=True, choices=("m-sac", "a-sac", "m-trpo", "a-trpo"), help="baseline"
     )
     b.add_argument("--env", default="Pendulum-v1", help="Gymnasium env id (default Pendulum-v1)")
-    b.add_argument("--delay", type=float, default=5.0, help="delay in steps (default 5)")
+    add_delay_option(b, "steps", 5.0, "delay in environment steps (default 5)")
     _eval_args(b, [0])
     _baseline_args(b, "--steps")
     _runner_args(b, "sequential")
@@ -226,7 +226,7 @@ def register(subparsers: Any) -> None:
 
     n = sub.add_parser("noise", help="stochastic Pendulum: DIDA under each action noise")
     n.add_argument("--env", default="Pendulum-v1", help="Gymnasium env id (default Pendulum-v1)")
-    n.add_argument("--delay", type=float, default=5.0, help="delay in steps (default 5)")
+    add_delay_option(n, "steps", 5.0, "delay in environment steps (default 5)")
     n.add_argument("--noises", nargs="+", help="noise names (default: all of them)")
     _eval_args(n, [0, 1, 2])
     _dida_args(n)

@@ -16,11 +16,14 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from fxdelay.backtest.engine import run_backtest
+from fxdelay.backtest.stats import score_row, upgrade_score_rows
 from fxdelay.common.checkpoint import Checkpoint
+from fxdelay.common.delay import Delay
 from fxdelay.common.errors import ConfigError, ModelError
 from fxdelay.common.integrity import (
     DamagedFileError,
@@ -54,6 +57,7 @@ from fxdelay.learning.imitators import (
     load_imitator,
     params_from_json,
 )
+from fxdelay.market.config import MarketConfig
 from fxdelay.market.label_worlds import check_trainable
 from fxdelay.market.market import Market
 
@@ -62,6 +66,12 @@ Progress = Callable[[str], None]
 
 @dataclass(frozen=True)
 class DIDARunConfig:
+    """One DIDA run: the expert it imitates, DIDA's settings, the delay in seconds it is
+    trained under and its seed. The expert is undelayed (its key leaves the market's
+    delay out), so the run carries the delay itself: its market is the expert's market
+    under ``delay_s`` (:attr:`market`), from which the delay's value and ``n_pending``
+    come."""
+
     expert: ExpertConfig
     dida: DIDAConfig
     delay_s: float
@@ -74,11 +84,19 @@ class DIDARunConfig:
         check_trainable(self.label_world)
 
     @property
+    def market(self) -> MarketConfig:
+        return self.expert.market.with_delay(self.delay_s)
+
+    @property
+    def delay(self) -> Delay:
+        return self.market.delay
+
+    @property
     def n_pending(self) -> int:
         """Actions pending under the delay: the imitator's history length."""
-        return self.expert.market.with_delay(self.delay_s).n_pending
+        return self.delay.n_pending
 
-    def key(self) -> dict:
+    def key(self) -> dict[str, Any]:
         d = {
             "expert": self.expert.key(),
             "dida": to_jsonable(self.dida),
@@ -105,10 +123,10 @@ class DIDARun:
 
     folder: Path
     config: DIDARunConfig
-    scores: list[dict]
+    scores: list[dict[str, Any]]
     selected: int  # 1-based iteration chosen on the validation year
     years: list[int] = field(default_factory=list)
-    manifest: dict = field(default_factory=dict, repr=False)
+    manifest: dict[str, Any] = field(default_factory=dict, repr=False)
 
     def _file(self, name: str) -> Path:
         if self.manifest:
@@ -129,7 +147,7 @@ class DIDARun:
         path = self._file(name)
         try:
             with np.load(path) as z:
-                return z["tables"]
+                return np.asarray(z["tables"])
         except (OSError, ValueError, KeyError, EOFError) as exc:
             raise DamagedFileError(path, f"numpy cannot read it: {exc}") from None
 
@@ -163,12 +181,12 @@ class DIDARun:
                 )
             year = "train"
         if self.has_year(year):
-            return self.tables(year)[k - 1]
+            return np.asarray(self.tables(year)[k - 1])
         if market is None:
             raise ModelError(f"DIDA run {self.folder} has no action tables for {year}")
         return predict_table(self.model(k), market().agent_features(), self.config.n_pending)
 
-    def model(self, iteration: int | None = None):
+    def model(self, iteration: int | None = None) -> Imitator:
         """The imitator of an iteration (default: the selected one), loaded from disk
         through the registry, its files checked against the manifest first."""
         k = iteration or self.selected
@@ -185,7 +203,9 @@ class DIDARun:
         return sum(p.stat().st_size for p in self.folder.rglob("*") if p.is_file())
 
 
-def read_dida_run(config: DIDARunConfig, folder: Path, manifest: dict | None = None) -> DIDARun:
+def read_dida_run(
+    config: DIDARunConfig, folder: Path, manifest: dict[str, Any] | None = None
+) -> DIDARun:
     """The DIDA run in ``folder``, its files checked against its manifest (pass
     ``manifest`` when the folder was just verified). Damage raises
     :class:`DamagedFileError`; a run of another configuration, :class:`ModelError`."""
@@ -200,7 +220,7 @@ def read_dida_run(config: DIDARunConfig, folder: Path, manifest: dict | None = N
         raise DamagedFileError(
             folder / "manifest.json", "its run description is malformed"
         ) from None
-    scores = read_json(check_listed(folder, man, "scores.json"))
+    scores = upgrade_score_rows(read_json(check_listed(folder, man, "scores.json")))
     return DIDARun(folder, config, scores, selected, years, man)
 
 
@@ -276,7 +296,7 @@ class _Best:
     prefix: str | None = None
     names: list[str] = field(default_factory=list)
 
-    def to_json(self) -> dict:
+    def to_json(self) -> dict[str, Any]:
         return {
             "score": self.score,
             "iteration": self.iteration,
@@ -292,7 +312,7 @@ class _Run:
     last model (a booster holds every iteration) and the state to continue from."""
 
     tables: dict[int | str, list[np.ndarray]]
-    scores: list[dict] = field(default_factory=list)
+    scores: list[dict[str, Any]] = field(default_factory=list)
     best: _Best = field(default_factory=_Best)
     last_model: Imitator | None = None
     state: DIDAState | None = None
@@ -369,13 +389,17 @@ class _RunCheckpoint:
         if best.prefix:
             best.model = self._imitator(best.iteration, best.prefix)
         state = DIDAState(done, weights, prog["rng_state"], imitator, model)
-        return _Run(tables, list(prog["scores"]), best, model, state)
+        return _Run(tables, upgrade_score_rows(prog["scores"]), best, model, state)
 
     def save(self, rec: DIDARecord, run: _Run) -> None:
         """Checkpoint iteration ``rec``: its files first, then the index naming them."""
         i, ckpt = rec.iteration, self.ckpt
         new = [f"it{i:03d}.npz", f"state{i:03d}.npz"]
-        np.savez_compressed(ckpt.path(new[0]), **{f"t_{y}": run.tables[y][-1] for y in self.years})
+        np.savez_compressed(
+            ckpt.path(new[0]),
+            allow_pickle=False,
+            **{f"t_{y}": run.tables[y][-1] for y in self.years},
+        )
         np.savez_compressed(ckpt.path(new[1]), weights=rec.state.weights, imitator=rec.table)
         prefix = None
         if rec.state.model is not None:
@@ -409,10 +433,10 @@ def _score_row(
     validation_table: np.ndarray,
     validation_labels: np.ndarray,
     elapsed_s: float,
-) -> dict:
+) -> dict[str, Any]:
     """One iteration's row of ``scores.json``: the buffer, the timings, the validation
     year under the delay (return, trades, agreement with the expert's labels) and the
-    training years' annualised return."""
+    training years' annualised return (names: :func:`fxdelay.backtest.stats.score_row`)."""
     delay = config.delay_s
     res = run_backtest(validation, validation_table, delay_s=delay)
     fit_res = run_backtest(train, rec.table, delay_s=delay)
@@ -424,15 +448,14 @@ def _score_row(
         "buffer_visits": rec.weight,
         "fit_s": round(rec.fit_s, 2),
         "predict_s": round(rec.predict_s, 2),
-        "validation_return_pct": float(res.stats["Return [%]"]),
-        "validation_trades_per_day": float(res.stats["Trades per Day"]),
+        **score_row(res.stats, "validation", "return_pct", "trades_per_day"),
         **{f"validation_{k}": v for k, v in agreement.items()},
-        "train_return_pct": float(fit_res.stats["Return (Ann.) [%]"]),
+        **score_row(fit_res.stats, "train", "return_ann_pct"),
         "elapsed_s": round(elapsed_s, 1),
     }
 
 
-def _progress_line(config: DIDARunConfig, row: dict) -> str:
+def _progress_line(config: DIDARunConfig, row: dict[str, Any]) -> str:
     return (
         f"DIDA seed {config.seed} delay {config.delay_s:g}s: iteration {row['iteration']}/"
         f"{config.dida.iterations}: validation {row['validation_return_pct']:+.2f} %, "
@@ -498,16 +521,16 @@ def train_dida_run(
             run.best = _Best(row["validation_return_pct"], rec.iteration)
             if keep_model:
                 run.best.model = rec.model
-                if not saves_all:  # refitted each iteration: the checkpoint must hold it
-                    run.best.prefix = f"best{rec.iteration:03d}_"
+                if not saves_all and rec.model is not None:  # refitted each iteration:
+                    run.best.prefix = f"best{rec.iteration:03d}_"  # the checkpoint holds it
                     run.best.names = rec.model.save(ckpt.folder, run.best.prefix)
         ckpt.save(rec, run)
         bar.step(_progress_line(config, row))
     bar.close()
     with staged_dir(final) as tmp:
-        for y, tables in run.tables.items():
-            np.savez_compressed(tmp / f"tables_{y}.npz", tables=np.stack(tables))
-        if saves_all:
+        for year, tables in run.tables.items():
+            np.savez_compressed(tmp / f"tables_{year}.npz", tables=np.stack(tables))
+        if saves_all and run.last_model is not None:
             run.last_model.save(tmp)  # holds every iteration
         elif keep_model and run.best.model is not None:
             run.best.model.save(tmp)  # the only forest a later command can need

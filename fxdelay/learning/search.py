@@ -25,11 +25,13 @@ import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
 
 from fxdelay.backtest.engine import run_backtest
+from fxdelay.backtest.stats import score_row
 from fxdelay.common.errors import ConfigError
 from fxdelay.common.manifest import config_hash, read_json, write_json_atomic, write_manifest
 from fxdelay.learning.fqi import FQIConfig, QModel, fit_fqi
@@ -156,12 +158,14 @@ def run_search(
     if validation_year in train_years:
         raise ConfigError(f"validation year {validation_year} is also a training year")
     folder = Path(folder)
-    markets: dict[tuple, Market] = {}
+    markets: dict[tuple[MarketConfig, tuple[int, ...]], Market] = {}
 
     def get_market(cfg: MarketConfig, years: tuple[int, ...]) -> Market:
         key = (cfg, years)  # the whole config: window and state both shape the features
         if key not in markets:
-            markets[key] = build_market(cfg, years, data_dir=data_dir)
+            markets[key] = build_market(
+                cfg, years, data_dir=None if data_dir is None else str(data_dir)
+            )
         return markets[key]
 
     folder.mkdir(parents=True, exist_ok=True)
@@ -214,13 +218,13 @@ def run_search(
 
 def _score_run(
     train: Market, val: Market, fcfg: FQIConfig, seed: int, fill_delay_s: float = 0.0
-) -> list[dict]:
+) -> list[dict[str, Any]]:
     """Train one FQI run; every iteration's validation return (undelayed, or under the
     delayed fills of a delayed FQI)."""
     ret, cost = train.returns_and_costs(fill_delay_s)
     _, vcost = val.returns_and_costs(0.0)
     vfeat = val.agent_features()
-    rows: list[dict] = []
+    rows: list[dict[str, Any]] = []
     t0 = time.perf_counter()
 
     def score(k: int, model: QModel) -> float:
@@ -229,12 +233,11 @@ def _score_run(
         rows.append(
             {
                 "iteration": k,
-                "validation_return_pct": float(res.stats["Return [%]"]),
-                "validation_trades_per_day": float(res.stats["Trades per Day"]),
+                **score_row(res.stats, "validation", "return_pct", "trades_per_day"),
                 "elapsed_s": round(time.perf_counter() - t0, 1),
             }
         )
-        return rows[-1]["validation_return_pct"]
+        return float(rows[-1]["validation_return_pct"])
 
     fit_fqi(train.agent_features(), ret, cost, fcfg, seed=seed, score=score)
     return rows
@@ -318,7 +321,7 @@ def two_stage_search(
     *,
     max_iterations: int = 12,
     stage2_iterations: int = 6,
-    **common,
+    **common: Any,
 ) -> pd.DataFrame:
     """The documented search (``fxdelay expert search``): stage 1 is
     :func:`default_grid` on every seed; stage 2 is :func:`second_stage` around stage

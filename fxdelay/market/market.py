@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -35,7 +36,7 @@ class Market:
     price_model: PriceModel
     days: pd.DatetimeIndex
     decision_idx: np.ndarray  # (D, N + 1) grid minute of each decision boundary
-    _cache: dict = field(default_factory=dict, repr=False)
+    _cache: dict[tuple[Any, ...], Any] = field(default_factory=dict, repr=False)
 
     # -- shape -------------------------------------------------------------------------
     @property
@@ -44,7 +45,7 @@ class Market:
 
     @property
     def steps(self) -> int:
-        return self.decision_idx.shape[1] - 1
+        return int(self.decision_idx.shape[1] - 1)
 
     @property
     def years(self) -> list[int]:
@@ -60,7 +61,7 @@ class Market:
         key = ("series", round(offset_s, 9), side)
         if key not in self._cache:
             self._cache[key] = self.price_model.bid_series(self.grid, offset_s, side)  # type: ignore[arg-type]
-        return self._cache[key]
+        return np.asarray(self._cache[key])
 
     def _spread_at(self, offset_s: float) -> np.ndarray | float:
         if self.config.spread != "data":
@@ -73,12 +74,12 @@ class Market:
         whole, _ = _split_offset(offset_s)
         sp = self.grid.spread
         idx = np.clip(self.decision_idx + whole, 0, len(sp) - 1)
-        return sp[idx]
+        return np.asarray(sp[idx])
 
     def fill_bid(self, delay_s: float | None = None) -> np.ndarray:
         """``(D, N + 1)`` bid at every fill instant ``D_j + delay``."""
         delay = self.config.delay_s if delay_s is None else delay_s
-        return self._series(delay, "fill")[self.decision_idx]
+        return np.asarray(self._series(delay, "fill")[self.decision_idx])
 
     def fill_spread(self, delay_s: float | None = None) -> np.ndarray:
         delay = self.config.delay_s if delay_s is None else delay_s
@@ -98,14 +99,15 @@ class Market:
             ret = (p[:, 1:] - p[:, :-1]) / p[:, :-1]
             cost = (self.fill_spread(delay) / 2.0) / p
             self._cache[key] = (ret, cost)
-        return self._cache[key]
+        rc: tuple[np.ndarray, np.ndarray] = self._cache[key]
+        return rc
 
     # -- features ----------------------------------------------------------------------
     def _window_features(self, offset_s: float) -> np.ndarray:
         key = ("feat", round(offset_s, 9))
         if key not in self._cache:
             self._cache[key] = self._features_of(self._series(offset_s, "known"))
-        return self._cache[key]
+        return np.asarray(self._cache[key])
 
     def _features_of(self, series: np.ndarray) -> np.ndarray:
         """The state at every decision from a bid ``series`` sampled at ``minute + offset``
@@ -161,7 +163,7 @@ class Market:
         key = ("label", spec.name, path_seed, round(offset, 9))
         if key not in self._cache:
             self._cache[key] = self._features_of(spec.series(self, offset, path_seed))
-        return self._cache[key]
+        return np.asarray(self._cache[key])
 
     def feature_names(self) -> list[str]:
         cfg = self.config
@@ -246,7 +248,15 @@ def build_market(
     return Market(config, grid, model, days, decision_idx.astype(np.int64))
 
 
-def _price_model(config, bars, data_dir, fine, ticks, start, end) -> PriceModel:
+def _price_model(
+    config: MarketConfig,
+    bars: pd.DataFrame,
+    data_dir: str | None,
+    fine: FinePriceModel | None,
+    ticks: Ticks | pd.DataFrame | None,
+    start: pd.Timestamp,
+    end: pd.Timestamp,
+) -> PriceModel:
     """Resolve ``config.price_model`` with the data it needs (see PRICE_MODELS)."""
     spec, _ = parse_price_model(config.price_model)
     if spec.needs is None:
@@ -260,6 +270,7 @@ def _price_model(config, bars, data_dir, fine, ticks, start, end) -> PriceModel:
         ticks = _store_ticks(
             config, data_dir, None if spec.needs == "calibration" else (start, end)
         )
+    assert ticks is not None  # given, converted from the fine model, or read from the store
     if spec.needs == "ticks":
         return make_price_model(config.price_model, ticks=ticks)
     if from_store or not _covers(bars, ticks):
@@ -278,7 +289,9 @@ def _covers(bars: pd.DataFrame, ticks: Ticks) -> bool:
     return len(idx) > 0 and idx[0] <= ticks.times_ns[0] and idx[-1] >= ticks.times_ns[-1] - 60e9
 
 
-def _store_ticks(config: MarketConfig, data_dir, period) -> Ticks:
+def _store_ticks(
+    config: MarketConfig, data_dir: str | None, period: tuple[pd.Timestamp, pd.Timestamp] | None
+) -> Ticks:
     from fxdelay.data import available_years, load_ticks
 
     have = available_years(config.symbol, data_dir=data_dir, dataset="ticks")

@@ -24,6 +24,7 @@ import jinja2
 import pandas as pd
 from markupsafe import Markup, escape
 
+from fxdelay.backtest.stats import RENAMED_SCORES
 from fxdelay.common.errors import ConfigError
 from fxdelay.common.lock import stage_lock
 from fxdelay.common.manifest import read_json, staged_dir, write_json_atomic, write_manifest
@@ -186,7 +187,7 @@ def load_report(folder: str | Path) -> LoadedReport:
         man,
         pd.read_csv(folder / "stats.csv", index_col=0),
         daily,
-        pd.read_csv(folder / "dida_validation.csv"),
+        pd.read_csv(folder / "dida_validation.csv").rename(columns=RENAMED_SCORES),
     )
 
 
