@@ -12,7 +12,7 @@ from fxdelay.cli.options import add_delay_option
 from fxdelay.common.errors import ConfigError
 from fxdelay.learning.dida import DIDAConfig
 from fxdelay.learning.fqi import FQIConfig, XGBParams
-from fxdelay.learning.imitators import imitator_names
+from fxdelay.learning.imitators import imitator_help, imitator_names
 from fxdelay.market.config import STATES, MarketConfig
 from fxdelay.market.label_worlds import LABEL_WORLDS, label_world_names
 from fxdelay.market.prices import PRICE_MODELS
@@ -126,9 +126,8 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
         "--imitator",
         choices=imitator_names(),
         default=D.dida.imitator,
-        help=f"DIDA's classifier (default {D.dida.imitator}): 'extra-trees' (Extra Trees, "
-        "refitted each iteration, as in the paper) or 'xgboost' (boosted trees continued "
-        "across iterations); README compares them",
+        help=f"DIDA's classifier (default {D.dida.imitator}): {imitator_help()}; README "
+        "compares them",
     )
     g.add_argument(
         "--label-world",
