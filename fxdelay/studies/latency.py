@@ -17,6 +17,7 @@ import pandas as pd
 
 from fxdelay.backtest.compare import sweep_intervals
 from fxdelay.backtest.engine import run_backtest
+from fxdelay.common.progress import Progress
 from fxdelay.pipeline import Pipeline, RunConfig, Stage
 from fxdelay.studies.decomposition import imitator0_table
 from fxdelay.studies.section import DataFile, LatencyFigure, Section
@@ -69,7 +70,9 @@ def latency_sweep(cache: Pipeline, yr: YearResults, delays: Sequence[float]) -> 
     cfg = cache.config
     market = yr.market
     rows = []
-    for d in sorted({float(x) for x in delays}):
+    grid = sorted({float(x) for x in delays})
+    bar = Progress(len(grid) * len(yr.experts), "latency curve", cache.say)
+    for d in grid:
         for seed, expert in yr.experts.items():
             naive = run_backtest(market, expert.table(market), delay_s=d)
             run = cache.dida(seed, d, full=_full(cfg, d))
@@ -86,10 +89,11 @@ def latency_sweep(cache: Pipeline, yr: YearResults, delays: Sequence[float]) -> 
                 table = imitator0_table(cache, yr.runs0[seed], yr.year, d)
                 row["imitator0_daily"] = run_backtest(market, table, delay_s=d).daily.to_numpy()
             rows.append(row)
-            cache.say(
+            bar.step(
                 f"latency {d:g}s seed {seed}: naive {naive.stats['Return [%]']:+.2f} %, "
                 f"DIDA {dida.stats['Return [%]']:+.2f} %"
             )
+    bar.close()
     return LatencySweep(yr.year, cfg.market.symbol, sweep_intervals(rows, cfg.bootstrap))
 
 

@@ -23,6 +23,7 @@ import pandas as pd
 from fxdelay.backtest.compare import YearComparison, compare_year
 from fxdelay.backtest.engine import run_backtest
 from fxdelay.common.errors import ConfigError
+from fxdelay.common.progress import Progress
 from fxdelay.market.config import PIP
 from fxdelay.market.market import build_market
 from fxdelay.pipeline import Pipeline, RunConfig, Stage
@@ -98,7 +99,9 @@ def spread_sensitivity(
         raise ConfigError("the spread table needs at least one spread")
     mode = "retrained" if retrain else "replayed"
     rows = []
-    for pips in sorted(set(spreads)):
+    grid = sorted(set(spreads))
+    bar = Progress(len(grid), f"spread table ({mode})", cache.say)
+    for pips in grid:
         price = spread_price(pips)
         if base is not None and base.config.market.spread == price:
             comp = base.comparison
@@ -119,6 +122,8 @@ def spread_sensitivity(
             for tag in [f"seed{s}" for s in config.seeds] + ["mean"]:
                 iv = comp.terms[term][tag]
                 rows.append(_row(pips, mode, term, tag, iv.estimate, iv.low, iv.high, iv.p_value))
+        bar.step(f"spread table: {pips:g} pip done")
+    bar.close()
     return SpreadTable(pd.DataFrame(rows))
 
 
