@@ -74,13 +74,26 @@ MAIN_DIDA: dict[str, str] = {
     task.rsplit("-d", 1)[0]: methods["DIDA"][0] for task, methods in COMPARISON.items()
 }
 BUDGETS: tuple[int, ...] = (50_000, 100_000, 200_000)
-#: DIDA's imitation variants on HalfCheetah: label -> folder (today's DIDA is
-#: ``halfcheetah-dida``, read at the variants' budget).
+#: DIDA's imitation variants: per task, today's DIDA folder, the budget both are read at,
+#: and label -> variant folder.
+VARIANT_STUDIES: dict[str, tuple[str, int, dict[str, str]]] = {
+    "HalfCheetah-v5-d5": (
+        "halfcheetah-dida",
+        200_000,
+        {
+            "mse, rerun with this code (fused Adam)": "hc-mse-20it",
+            "critic (a)": "hc-critic-20it",
+            "gaussian (b)": "hc-gaussian-20it",
+            "belief (c)": "hc-belief-20it",
+        },
+    ),
+    "Pendulum-v1-d5": ("pendulum-dida10", 100_000, {"belief (c)": "pendulum-belief-10it"}),
+}
+#: label -> folder of every variant run (they are never a task's main DIDA run)
 VARIANTS: dict[str, str] = {
-    "mse, rerun with this code (fused Adam)": "hc-mse-20it",
-    "critic (a)": "hc-critic-20it",
-    "gaussian (b)": "hc-gaussian-20it",
-    "belief (c)": "hc-belief-20it",
+    f"{label}, {task.split('-')[0]}": folder
+    for task, (_, _, vs) in VARIANT_STUDIES.items()
+    for label, folder in vs.items()
 }
 
 
@@ -278,22 +291,33 @@ def plot_comparison(task: str, methods: Mapping[str, Curves], path: Path) -> Pat
     return path
 
 
-def variant_rows(root: Path, budget: int = 200_000) -> list[dict[str, Any]]:
-    """Today's DIDA and each imitation variant on HalfCheetah at ``budget`` own steps."""
-    task = "HalfCheetah-v5-d5"
-    base = read_curves(root, "halfcheetah-dida", task, "dida")
+def variant_rows(root: Path) -> list[dict[str, Any]]:
+    """Per :data:`VARIANT_STUDIES` task: today's DIDA and each imitation variant that ran,
+    at the study's budget, paired by seed."""
+    rows: list[dict[str, Any]] = []
+    for task, (base_folder, budget, variants) in VARIANT_STUDIES.items():
+        rows += _variant_rows(root, task, base_folder, budget, variants)
+    return rows
+
+
+def _variant_rows(
+    root: Path, task: str, base_folder: str, budget: int, variants: Mapping[str, str]
+) -> list[dict[str, Any]]:
+    base = read_curves(root, base_folder, task, "dida")
     rows: list[dict[str, Any]] = []
     if base is None or not base.at(budget):
         return rows
     ref = base.at(budget)
-    rows.append({"variant": "mse (today's DIDA)", "folder": base.folder, "normalised": ref})
-    for label, folder in VARIANTS.items():
+    common = {"task": task, "budget": budget}
+    found = []
+    for label, folder in variants.items():
         c = read_curves(root, folder, task, "dida")
         if c is None or not c.at(budget):
             continue
         vals = c.at(budget)
-        rows.append(
+        found.append(
             {
+                **common,
                 "variant": label,
                 "folder": folder,
                 "normalised": vals,
@@ -301,7 +325,10 @@ def variant_rows(root: Path, budget: int = 200_000) -> list[dict[str, Any]]:
                 "final30": _final30(root / folder, c),
             }
         )
-    return rows
+    if not found:
+        return rows
+    today = {**common, "variant": "mse (today's DIDA)", "folder": base.folder, "normalised": ref}
+    return [today, *found]
 
 
 def _final30(folder: Path, c: Curves) -> dict[int, float] | None:
@@ -315,19 +342,19 @@ def _final30(folder: Path, c: Curves) -> dict[int, float] | None:
     return out
 
 
-def variants_markdown(rows: Sequence[Mapping[str, Any]], budget: int = 200_000) -> str:
+def variants_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
     lines = [
-        f"| HalfCheetah-v5, delay 5, {budget:,} own steps | seeds | normalised (10 test "
-        "episodes, mean ± std) | variant − today's DIDA, paired (95 % t) | final policy on 30 "
-        "test episodes, normalised | folder |",
-        "|---|---|---|---|---|---|",
+        "| task, delay 5 | own env steps (budget of this row) | imitation step | seeds | "
+        "normalised (10 test episodes, mean ± std) | variant − today's DIDA, paired (95 % t) "
+        "| final policy on 30 test episodes, normalised | folder |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         diff = _fmt_diff(r["minus_today"]) if "minus_today" in r else ""
         f30 = r.get("final30")
         f30s = _fmt_ms(list(f30.values())) if f30 else "not run"
         lines.append(
-            f"| {r['variant']} | {len(r['normalised'])} | "
+            f"| {r['task']} | {r['budget']:,} | {r['variant']} | {len(r['normalised'])} | "
             f"{_fmt_ms(list(r['normalised'].values()))} | {diff} | {f30s} | `{r['folder']}/` |"
         )
     return "\n".join(lines) + "\n"

@@ -12,7 +12,7 @@ cd "$(dirname "$0")/../../.."
 export PYTHONPATH=$PWD OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 OMP_WAIT_POLICY=passive
 PY=${PY:-/work/main/.venv/bin/python}
 mkdir -p reports/ctrl/logs
-what=${1:?usage: run_ctrl.sh pendulum-dida10|hc-variant|trpo|pendulum-delays}
+what=${1:?usage: run_ctrl.sh pendulum-dida10|hc-variant|pendulum-variant|trpo|pendulum-delays}
 seed_refs() {  # reuse the committed reference (expert) trials of a task: same spec, same seeds
     local src=docs/results/control/$1/trials/$2/expert dst=reports/ctrl/$3/trials/$2
     [ -d "$src" ] && mkdir -p "$dst" && cp -rn "$src" "$dst/" || true
@@ -29,6 +29,11 @@ hc-variant)  # LOSS=critic|gaussian|belief|mse on HalfCheetah, ITER x 10k steps,
     seed_refs halfcheetah-dida HalfCheetah-v5-d5 "$out"
     args=(--envs HalfCheetah-v5 --methods dida --seeds ${SEEDS:-0} --iterations "${ITER:-20}"
           --eval-every 5 --loss "$LOSS" ${WEIGHT:+--loss-weight $WEIGHT}) ;;
+pendulum-variant)  # LOSS on Pendulum, ITER x 10k steps (the "does not lose on Pendulum" check)
+    out=pendulum-${LOSS:?LOSS=critic|gaussian|belief}-${ITER:-10}it
+    seed_refs pendulum-dida Pendulum-v1-d5 "$out"
+    args=(--envs Pendulum-v1 --methods dida --seeds ${SEEDS:-0 1 2} --iterations "${ITER:-10}"
+          --loss "$LOSS" ${WEIGHT:+--loss-weight $WEIGHT}) ;;
 trpo)  # M-TRPO and A-TRPO (SB3-contrib defaults; RL-Zoo's on Pendulum) on ENV for STEPS
     env=${ENV:-Pendulum-v1}
     out=trpo-$env-${STEPS:-100000}
