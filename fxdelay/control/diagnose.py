@@ -179,7 +179,10 @@ def main(argv: list[str] | None = None) -> int:
     a = p.parse_args(argv)
     torch.set_num_threads(1)
     if a.cmd == "final":
-        out = {str(t): final_scores(t, a.episodes) for t in a.trials}
+        done = [t for t in a.trials if (t / "result.json").is_file()]
+        for t in sorted(set(a.trials) - set(done)):
+            print(f"{t}: not finished, skipped")
+        out = {str(t).rstrip("/"): final_scores(t, a.episodes) for t in done}
         write_json_atomic(a.out, out)
         for t, v in out.items():
             print(f"{t}: {v['mean']:.1f} over {v['episodes']} episodes")
