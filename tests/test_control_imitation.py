@@ -205,3 +205,31 @@ def test_dida_runs_and_resumes_with_every_loss(loss: str, tmp_path) -> None:
         np.testing.assert_allclose(
             expert.predict_batch(true), algo.buffer.labels[:400, :1], atol=1e-5
         )
+
+
+def test_diagnose_reads_back_a_finished_trial(tmp_path) -> None:
+    """``diagnose final`` replays the trial's own test episodes first (same seeds, same
+    policy: the same returns), and ``profile`` measures the imitation error against the
+    expert on the imitator's own states."""
+    from control_fixtures import experts_available
+
+    from fxdelay.control import diagnose
+    from fxdelay.control.experiments import TrialSpec, run_trial
+    from fxdelay.control.experts import ExpertSpec
+
+    root = experts_available()
+    task = TaskSpec("Pendulum-v1", delay=3)
+    cfg = DIDAConfig.for_task(
+        "Pendulum-v1", iterations=2, steps_per_iter=2_000, n_envs=10, eval_episodes=3, loss="belief"
+    )
+    spec = TrialSpec(task=task, method="dida", seed=4, expert=ExpertSpec(), dida=cfg,
+                     eval_episodes=3, experts_dir=str(root))  # fmt: skip
+    res = run_trial(spec, tmp_path / "trial")
+    final = diagnose.final_scores(tmp_path / "trial", episodes=5)
+    assert final["seed"] == 4 and len(final["returns"]) == 5
+    np.testing.assert_allclose(final["returns"][:3], res.detail["history"][-1]["scores"])
+    prof = diagnose.profile(tmp_path / "trial", episodes=1)
+    assert len(prof["imitation_mse_per_dim"]) == 1 and prof["imitation_mse_per_dim"][0] >= 0
+    assert prof["mean_abs_action_imitator"][0] <= 2.0  # Pendulum's torque bound
+    with pytest.raises(ConfigError, match="not a finished DIDA trial"):
+        diagnose.load_trained(tmp_path)

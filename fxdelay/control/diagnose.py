@@ -109,11 +109,17 @@ def profile(folder: Path, episodes: int = 5) -> dict[str, Any]:
         "imitation_mse_per_dim": err_all.mean(0).tolist(),
         "mean_abs_action_imitator": imi_all.mean(0).tolist(),
         "mean_abs_action_expert": exp_all.mean(0).tolist(),
-        "speed_imitator_mean": float(np.nanmean(np.concatenate(speed))),
-        "speed_expert_undelayed_mean": float(np.nanmean(np.concatenate(exp_speed))),
+        "speed_imitator_mean": _mean_speed(speed),
+        "speed_expert_undelayed_mean": _mean_speed(exp_speed),
         "speed_profile_imitator": np.mean([v[:m] for v in speed], 0).tolist(),
         "speed_profile_expert": np.mean([v[:m] for v in exp_speed], 0).tolist(),
     }
+
+
+def _mean_speed(per_episode: list[np.ndarray]) -> float | None:
+    """Mean forward speed over all steps; None on tasks without ``x_velocity`` (Pendulum)."""
+    v = np.concatenate(per_episode)
+    return float(np.nanmean(v)) if np.isfinite(v).any() else None
 
 
 def plot_profiles(profiles: dict[str, dict[str, Any]], path: Path) -> Path:
