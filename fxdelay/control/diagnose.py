@@ -122,6 +122,10 @@ def _mean_speed(per_episode: list[np.ndarray]) -> float | None:
     return float(np.nanmean(v)) if np.isfinite(v).any() else None
 
 
+def _num(v: float | None) -> str:
+    return "n/a" if v is None else f"{v:.1f}"
+
+
 def plot_profiles(profiles: dict[str, dict[str, Any]], path: Path) -> Path:
     import matplotlib
 
@@ -136,24 +140,26 @@ def plot_profiles(profiles: dict[str, dict[str, Any]], path: Path) -> Path:
     for k, name in enumerate(names):
         p = profiles[name]
         axes[0].bar(x + k * w - 0.4 + w / 2, p["imitation_mse_per_dim"], w, label=name)
-        axes[1].bar(x + k * w - 0.4 + w / 2, p["mean_abs_action_imitator"], w, label=name)
+        xs = x + k * w - 0.4 + w / 2
+        axes[1].bar(xs, p["mean_abs_action_imitator"], w, label=f"{name}: imitator")
+        axes[1].plot(
+            xs,
+            p["mean_abs_action_expert"],
+            "_",
+            color="black",
+            markersize=12,
+            mew=2,
+            label="expert on that imitator's true states" if k == 0 else None,
+        )
         axes[2].plot(
-            p["speed_profile_imitator"], label=f"{name} (mean {p['speed_imitator_mean']:.1f})"
+            p["speed_profile_imitator"], label=f"{name} (mean {_num(p['speed_imitator_mean'])})"
         )
     first = profiles[names[0]]
-    axes[1].plot(
-        x,
-        first["mean_abs_action_expert"],
-        "k_",
-        markersize=20,
-        mew=2,
-        label="expert on the same states",
-    )
     axes[2].plot(
         first["speed_profile_expert"],
         color="black",
         alpha=0.6,
-        label=f"expert undelayed (mean {first['speed_expert_undelayed_mean']:.1f})",
+        label=f"expert undelayed (mean {_num(first['speed_expert_undelayed_mean'])})",
     )
     axes[0].set(
         title="imitation error per action dim\n(imitator vs expert on the true state)",
