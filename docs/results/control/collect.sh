@@ -20,6 +20,7 @@ for run in "$src"/*/; do
         \( -name '*.json' -o -name '*.csv' -o -name '*.png' \) -print) | while read -r f; do
         mkdir -p "$name/$(dirname "$f")" && cp "$run/$f" "$name/$f"
     done
+    [ -d "$run/trials" ] || continue
     (cd "$run" && find trials -type f \( -name result.json -o -name manifest.json \) \
         -not -path '*/ckpt/*') | while read -r f; do
         mkdir -p "$name/$(dirname "$f")" && cp "$run/$f" "$name/$f"
