@@ -457,8 +457,8 @@ def main(argv: list[str]) -> None:
         elif stage == "main":
             fqi = fqi or chosen_fqi()
             stage_main(a.seeds, fqi, tuple(a.worlds))
-        elif stage == "table":
-            stage_table(a.seeds)
+        elif stage == "table":  # every seed with results, whatever --seeds says
+            stage_table([0, 1, 2, 3, 4])
         elif stage == "latency":
             fqi = fqi or chosen_fqi()
             stage_latency(a.latency_seeds, fqi)
