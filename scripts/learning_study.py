@@ -54,6 +54,7 @@ from fxdelay.learning.fqi import FQIConfig
 from fxdelay.learning.search import Candidate, best_candidate, run_search, summarise
 from fxdelay.market import MarketConfig, build_market
 from fxdelay.pipeline import Pipeline, RunConfig
+from fxdelay.studies.decomposition import imitator0_table
 
 ROOT = Path(__file__).resolve().parent.parent
 RAW = ROOT / "reports" / "learning_2019"
@@ -249,7 +250,7 @@ def stage_main(seeds, fqi: FQIConfig, worlds=WORLDS, fills=FILLS) -> None:
             out = {
                 "expert": _daily(m, e_table, 0.0),
                 "naive": _daily(m, e_table, DELAY),
-                "imitator0": _daily(m, base.imitator0_table(run0, YEAR, DELAY), DELAY),
+                "imitator0": _daily(m, imitator0_table(base, run0, YEAR, DELAY), DELAY),
                 "dida": _daily(m, pipes[world].dida_table(run, YEAR), DELAY),
                 "dfqi": _daily(m, dfqi.table(m), DELAY),
                 "dida_selected": np.array([run.selected]),

@@ -53,4 +53,36 @@ def add_delay_option(
     )
 
 
-__all__ = ["DeprecatedAlias", "add_delay_option"]
+def add_runner_options(
+    p: argparse.ArgumentParser, default: str, unit: str = "job", cpus: str = "its threads"
+) -> None:
+    """--runner, --address and --num-cpus: how a grid of independent jobs runs (the
+    one runner registry, :func:`fxdelay.runners.make_runner`)."""
+    from fxdelay.runners import RUNNERS
+
+    p.add_argument(
+        "--runner",
+        choices=RUNNERS,
+        default=default,
+        help=f"how the {unit}s run: sequential (in process), ray (one Ray task per {unit}, "
+        f"{cpus}), auto (ray if installed) (default {default})",
+    )
+    p.add_argument(
+        "--address",
+        help="join an existing Ray cluster: 'auto' or HOST:PORT (default: start a local instance)",
+    )
+    p.add_argument(
+        "--num-cpus",
+        type=int,
+        help=f"CPUs of the local Ray instance, i.e. {unit}s at once (default: all cores)",
+    )
+
+
+def runner_from_args(a: argparse.Namespace) -> Any:
+    """The runner the options name (see :func:`add_runner_options`)."""
+    from fxdelay.runners import make_runner
+
+    return make_runner(a.runner, address=a.address, num_cpus=a.num_cpus)
+
+
+__all__ = ["DeprecatedAlias", "add_delay_option", "add_runner_options", "runner_from_args"]
