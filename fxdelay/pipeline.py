@@ -61,6 +61,9 @@ class RunConfig:
     # Decomposition (b): an imitator trained by the same DIDA procedure at 0 s, replayed
     # naively under the delay. One more full DIDA run per seed.
     decompose: bool = True
+    # Delayed FQI beside DIDA (fxdelay.learning.delayed_fqi): FQI whose rewards are paid at
+    # the delayed fills, term (d) of the decomposition. One more FQI run per seed.
+    delayed_fqi: bool = True
     bootstrap: BootstrapConfig = field(default_factory=BootstrapConfig)
     # The price DIDA's expert sees at the fill instant when it labels
     # (fxdelay.market.label_worlds): "bars" (the bar's open), "bridge[:SEED]" or "line"

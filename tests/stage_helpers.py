@@ -24,6 +24,7 @@ TINY = RunConfig(
     validation_year=2018,
     seeds=(0,),
     decompose=False,
+    delayed_fqi=False,  # the damage tests are the expert's and DIDA's (delayed FQI is an expert)
     bootstrap=BootstrapConfig(n_resamples=199),
 )
 TINY_ARGS = [
@@ -42,6 +43,7 @@ TINY_ARGS = [
     "--imitator",
     "xgboost",
     "--no-decompose",
+    "--no-delayed-fqi",
     "--resamples",
     "199",
 ]

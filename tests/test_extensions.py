@@ -234,7 +234,9 @@ def test_a_new_report_section_is_one_object_and_one_line(root, eurusd_store, mon
     report = year_report(pipe, YearRequest(2019))
     out = write_year_report(report.sections, root / "2019-exposure")
     html = (out / "report.html").read_text()
-    assert "<h2>Exposure</h2>" in html and "Time in the market, 6 policies." in html
+    assert (
+        "<h2>Exposure</h2>" in html and "Time in the market, 7 policies." in html
+    )  # + delayed FQI
     table = pd.read_csv(out / "exposure.csv", index_col=0)
     stats = pd.read_csv(out / "stats.csv", index_col=0)
     assert table.loc["flat", "exposure_pct"] == 0 and table.loc["long", "exposure_pct"] == 100

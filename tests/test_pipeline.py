@@ -135,8 +135,12 @@ def plain_trades(positions, steps=60):
 
 def policy_tables(yr):
     """Each report policy's table as the stages stored it: the expert's on the year, the
-    DIDA runs' tables at their selected iteration, the references."""
+    DIDA runs' tables at their selected iteration, delayed FQI's (reloaded from its
+    folder), the references."""
     import numpy as np
+
+    from fxdelay.learning.delayed_fqi import delayed_fqi_config
+    from fxdelay.learning.expert import expert_dir, load_expert
 
     m = yr.market
     out = {}
@@ -146,6 +150,9 @@ def policy_tables(yr):
         run, run0 = yr.runs[s], yr.runs0[s]
         out[f"dida_seed{s}"] = (run.tables(2019)[run.selected - 1], 10.0)
         out[f"imitator0_seed{s}"] = (run0.tables(2019)[run0.selected - 1], 10.0)
+        dcfg = delayed_fqi_config(SMALL.expert, 10.0)
+        root = run.folder.parents[2]
+        out[f"dfqi_seed{s}"] = (load_expert(expert_dir(root, dcfg, s)).table(m), 10.0)
     for ref, a in (("flat", 0), ("long", 1), ("short", -1)):
         out[ref] = (np.full((m.n_days, m.steps, 3), a, np.int8), 10.0)
     return out

@@ -152,6 +152,12 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
         "the full count; fewer for a quick look)",
     )
     g.add_argument(
+        "--no-delayed-fqi",
+        action="store_true",
+        help="skip delayed FQI (FQI whose rewards are paid at the delayed fills, one more FQI "
+        "run per seed) and the decomposition's term (d)",
+    )
+    g.add_argument(
         "--no-decompose",
         action="store_true",
         help="skip the decomposition's extra DIDA run per seed (an imitator trained at 0 s, "
@@ -219,6 +225,7 @@ def run_config_from_args(a: argparse.Namespace) -> RunConfig:
         seeds=tuple(a.seeds),
         sweep_iterations=a.sweep_iterations,
         decompose=not a.no_decompose,
+        delayed_fqi=not a.no_delayed_fqi,
         label_world=a.label_world,
         bootstrap=BootstrapConfig(
             block_days=a.block_days, n_resamples=a.resamples, seed=a.bootstrap_seed

@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pandas as pd
 
+from fxdelay.learning.construction import label_flips, state_gap
 from fxdelay.learning.dida import expand_to_histories
 from fxdelay.learning.dida_run import DIDARun
 from fxdelay.pipeline import Pipeline
@@ -51,8 +52,20 @@ BODY = """
 <p>(a) is what the delay costs the expert; (b) is what an imitator trained by the same DIDA
 procedure <em>without</em> delay gains over the naive expert when replayed naively under the
 delay (a different, cheaper policy, no latency knowledge); (c) is what training DIDA under the
-delay adds on top of that, i.e. latency won back. (b) + (c) = DIDA - naive. Columns are points
-of return, estimate [95 % interval].</p>
+delay adds on top of that, i.e. latency won back. (b) + (c) = DIDA - naive. (d) is what a
+learner that optimises the delayed fills directly wins back: delayed FQI, the same FQI on the
+bar-close state with its rewards paid at the fills {{ delay }} s later (its iteration chosen on
+the validation year under that delay). Columns are points of return, estimate [95 % interval].</p>
+{% if c %}<p><b>Why (c) is near zero here by construction.</b> DIDA's label is the expert's
+action on the state at the fill instant, priced by the label world <code>{{ c.world }}</code>;
+its input is the agent's state at the bar close. On {{ year }} those two states differ by
+{{ '%.3f' % c.gap }} pip per feature on average, against features of {{ '%.2f' % c.size_min }} to
+{{ '%.2f' % c.size_max }} pips, so DIDA's labels differ from the naive expert's actions on only
+{{ c.flips }} of the (decision, position) entries ({{ c.flips_path }} along the naive expert's
+path). Where the labels are the naive actions DIDA can only learn the naive policy again: a
+world where the expert at the fill instant sees sub-minute motion the agent cannot
+(<code>--label-world bridge</code>, or the paper's hindsight <code>line</code>), or delayed FQI
+(d), is what can differ.</p>{% endif %}
 <table><tr><th>seed</th>{% for label in labels %}<th>{{ label }}</th>{% endfor %}<th>DIDA iteration</th></tr>
 {% for row in rows %}<tr><td>{{ row.seed }}</td>{% for c in row.cells %}<td>
 {%- if c.bold %}<b>{% endif %}{{ c.text }}{% if c.p %}<br><small>p = {{ c.p }}</small>{% endif %}{% if c.bold %}</b>{% endif -%}
@@ -73,6 +86,11 @@ class Decomposition:
     sentences: tuple[str, ...]
     selected: dict[str, int]  # seed -> DIDA's selected iteration
     uncertainty: dict
+    # the construction argument measured on the year (learning.construction): the state
+    # gap in the run's label world and how often it flips the label, per seed
+    construction: dict | None = None
+    year: int = 0
+    delay_s: float = 0.0
 
     @property
     def section(self) -> Section:
@@ -102,10 +120,46 @@ class Decomposition:
         return Section(
             "Summary: returns with 95 % intervals, and what DIDA's margin is made of",
             BODY,
-            {"labels": [label for _, label in cols], "rows": rows, "sentences": self.sentences},
+            {
+                "labels": [label for _, label in cols],
+                "rows": rows,
+                "sentences": self.sentences,
+                "c": self.construction,
+                "year": self.year,
+                "delay": f"{self.delay_s:g}",
+            },
             files=(DataFile("decomposition.csv", self.table),),
-            payload={"uncertainty": self.uncertainty, "summary": list(self.sentences)},
+            payload={
+                "uncertainty": self.uncertainty,
+                "summary": list(self.sentences),
+                "construction": self.construction,
+            },
         )
+
+
+def construction(cache: Pipeline, yr: YearResults) -> dict | None:
+    """The state gap of the run's label world on the year and the share of DIDA's labels
+    that differ from the naive expert's actions, per seed (None without a delay)."""
+    delay = yr.config.market.delay_s
+    if delay <= 0 or not yr.experts:
+        return None
+    world = yr.config.label_world
+    gap = state_gap(yr.market, delay, world, seed=min(yr.experts))
+    flips = [label_flips(e, yr.market, delay, world) for _, e in sorted(yr.experts.items())]
+    sizes = list(gap["feature_mean_abs"].values())
+    share = lambda k: " / ".join(f"{100 * f[k]:.1f} %" for f in flips)  # noqa: E731
+    return {
+        "world": world,
+        "gap": gap["mean_abs_gap"],
+        "size_min": min(sizes),
+        "size_max": max(sizes),
+        "flips": share("label_differs_share")
+        + (" (seeds " + ", ".join(str(f["seed"]) for f in flips) + ")"),
+        "flips_path": share("label_differs_share_on_naive_path"),
+        "per_seed": flips,
+        "gap_per_feature": gap["gap_per_feature"],
+        "feature_mean_abs": gap["feature_mean_abs"],
+    }
 
 
 def decomposition(cache: Pipeline, yr: YearResults, request: YearRequest) -> Decomposition:
@@ -115,6 +169,9 @@ def decomposition(cache: Pipeline, yr: YearResults, request: YearRequest) -> Dec
         tuple(comp.sentences()),
         {str(s): r.selected for s, r in yr.runs.items()},
         comp.to_dict(),
+        construction(cache, yr),
+        yr.year,
+        yr.config.market.delay_s,
     )
 
 

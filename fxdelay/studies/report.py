@@ -19,7 +19,15 @@ from typing import Any, Protocol
 from fxdelay.common.errors import ConfigError
 from fxdelay.pipeline import Pipeline, Stage
 from fxdelay.runners import Runner
-from fxdelay.studies import decomposition, fill_models, heatmaps, imitators, latency, spreads
+from fxdelay.studies import (
+    decomposition,
+    delayed_fqi,
+    fill_models,
+    heatmaps,
+    imitators,
+    latency,
+    spreads,
+)
 from fxdelay.studies import year as year_study
 from fxdelay.studies.section import Section
 
@@ -75,7 +83,7 @@ SECTIONS: tuple[Study, ...] = (
 #: Policies every seed adds to the year's own table, after DIDA (and the 0-s imitator),
 #: so they get their intervals, paired tests and terms beside DIDA's: each entry is a
 #: :data:`~fxdelay.studies.year.PolicySource`, one line here per study that adds some.
-POLICIES: tuple[year_study.PolicySource, ...] = ()
+POLICIES: tuple[year_study.PolicySource, ...] = (delayed_fqi.delayed_fqi_policies,)
 
 
 @dataclass(frozen=True)
