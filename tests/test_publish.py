@@ -107,3 +107,44 @@ def test_paired_t_interval_by_hand():
 def test_cli_check_exits_zero_when_up_to_date(capsys):
     assert publish.main(["--check"]) == 0
     assert "up to date" in capsys.readouterr().out
+
+
+def test_learning_blocks_from_the_long_decomposition(tmp_path):
+    """The issue-18 study's long table (world, fill, seed, quantity): words from intervals,
+    spread over the seeds' own estimates with ddof = 1."""
+    from fxdelay.reports.blocks import learning_headline, learning_worlds
+
+    rows = []
+    for q, est in {"expert": 3.0, "naive": 2.0, "dida": 1.0, "dfqi": 2.5}.items():
+        for s, e in (("0", est - 1), ("1", est + 1)):
+            rows.append(("bars", "linear", 2, s, q, e, e - 5, e + 5, float("nan")))
+        rows.append(("bars", "linear", 2, "mean", q, est, est - 4, est + 4, float("nan")))
+    for q, (est, lo, hi) in {
+        "delay_cost": (1.0, 0.2, 1.8),
+        "dida_minus_naive": (-1.0, -3, 1),
+    }.items():
+        for s in ("0", "1"):
+            rows.append(("bars", "linear", 2, s, q, est, lo, hi, 0.5))
+        rows.append(("bars", "linear", 2, "mean", q, est, lo, hi, 0.04))
+    cols = [
+        "world",
+        "fill_model",
+        "seeds",
+        "seed",
+        "quantity",
+        "estimate",
+        "ci_low",
+        "ci_high",
+        "p_value",
+    ]
+    (tmp_path / "learning_2019").mkdir()
+    pd.DataFrame(rows, columns=cols).to_csv(
+        tmp_path / "learning_2019" / "decomposition.csv", index=False
+    )
+    r = publish.Results(tmp_path)
+    head = learning_headline(r)
+    assert "| expert, 0 s | +3.00 [-1.00, +7.00] | +3.00 ± 1.41 |" in head  # sd of 2, 4 (ddof 1)
+    assert "| (a) delay cost | +1.00 [+0.20, +1.80], more than noise |" in head
+    assert "no detectable difference (-1.00, interval [-3.00, +1.00])" in head
+    assert "| (c) DIDA − imitator@0 s | — | — |" in head  # not in the file: a dash, not a number
+    assert learning_worlds(r).count("| bars | linear |") == 1

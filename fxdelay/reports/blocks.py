@@ -804,3 +804,69 @@ def fill_models_latency(results: Results) -> str:
         f"{cost['line_pct']} points under the line and {cost['calibrated_pct']} under the "
         f"calibrated fill (seeds {' / '.join(map(str, seeds))})."
     )
+
+
+# --- issue 18: label worlds and delayed FQI (docs/results/learning_2019/) ----------------
+
+LEARNING = "learning_2019/decomposition.csv"
+LEARN_POLICIES = {
+    "expert": "expert, 0 s",
+    "naive": "expert naive, 10 s",
+    "dida": "DIDA (Extra Trees), 10 s",
+    "dfqi": "delayed FQI, 10 s",
+}
+LEARN_TERMS = {
+    "delay_cost": "(a) delay cost",
+    "adaptation_effect": "(c) DIDA − imitator@0 s",
+    "dfqi_minus_naive": "(d) delayed FQI − naive",
+    "dida_minus_naive": "DIDA − naive",
+    "dida_minus_dfqi": "DIDA − delayed FQI",
+}
+
+
+def _learning(results: Results) -> pd.DataFrame:
+    d = results.csv(LEARNING)
+    d["seed"] = d["seed"].astype(str)
+    return d
+
+
+def _learning_cell(g: pd.DataFrame, quantity: str, words: bool) -> tuple[str, str]:
+    """(seed-mean policy's interval or verdict, mean ± std over the seeds' own estimates)."""
+    q = g[g["quantity"] == quantity]
+    mean = q[q["seed"] == "mean"]
+    if mean.empty:
+        return "—", "—"
+    r = mean.iloc[0]
+    iv = interval(r.estimate, r.ci_low, r.ci_high, r.p_value)
+    per_seed = q[q["seed"].str.fullmatch(r"\d+")]["estimate"]
+    return (verdict(iv) if words else ci_text(iv)), seeds_text(per_seed)
+
+
+def learning_headline(results: Results) -> str:
+    """The default (Extra Trees DIDA, bars labels, line fills) with delayed FQI beside it."""
+    d = _learning(results)
+    g = d[(d["world"] == "bars") & (d["fill_model"] == "linear")]
+    n = len(g[g["seed"].str.fullmatch(r"\d+")]["seed"].unique())
+    rows = [[label, *_learning_cell(g, q, False)] for q, label in LEARN_POLICIES.items()]
+    rows += [[label, *_learning_cell(g, q, True)] for q, label in LEARN_TERMS.items()]
+    head = ["2019, % of the invested amount", "seed-mean policy [95 % interval]", f"over {n} seeds"]
+    return md_table(head, rows) + (
+        f"\n\n{STD_NOTE}. From `docs/results/{LEARNING}` (label world `bars`, linear "
+        "fills; its README describes every column)."
+    )
+
+
+def learning_worlds(results: Results) -> str:
+    """Every label world and fill model: the terms that measure latency won back."""
+    d = _learning(results)
+    rows = []
+    for (world, fill), g in d.groupby(["world", "fill_model"], sort=False):
+        rows.append(
+            [world, fill]
+            + [_learning_cell(g, q, True)[0] for q in ("delay_cost", "adaptation_effect", "dfqi_minus_naive", "dida_minus_naive")]
+        )  # fmt: skip
+    head = ["label world", "2019 fills", "(a) delay cost", "(c) DIDA − imitator@0 s", "(d) delayed FQI − naive", "DIDA − naive"]  # fmt: skip
+    return md_table(head, rows) + (
+        "\n\nSeed-mean policies, 2019, points of return; 95 % day-block bootstrap intervals, "
+        f"paired on the same days. From `docs/results/{LEARNING}`."
+    )

@@ -100,6 +100,8 @@ BLOCKS: dict[str, Renderer] = {
     "control.comparison_summary": blocks.control_comparison_summary,
     "bench.summary": blocks.bench_summary,
     "imitators.cost": blocks.imitators_cost,
+    "learning.headline": blocks.learning_headline,
+    "learning.worlds": blocks.learning_worlds,
     "fill_models.errors": blocks.fill_models_errors,
     "fill_models.coefficients": blocks.fill_models_coefficients,
     "fill_models.two_days": blocks.fill_models_two_days,
