@@ -109,11 +109,21 @@ def profile(folder: Path, episodes: int = 5) -> dict[str, Any]:
         "imitation_mse_per_dim": err_all.mean(0).tolist(),
         "mean_abs_action_imitator": imi_all.mean(0).tolist(),
         "mean_abs_action_expert": exp_all.mean(0).tolist(),
-        "speed_imitator_mean": float(np.nanmean(np.concatenate(speed))),
-        "speed_expert_undelayed_mean": float(np.nanmean(np.concatenate(exp_speed))),
+        "speed_imitator_mean": _mean_speed(speed),
+        "speed_expert_undelayed_mean": _mean_speed(exp_speed),
         "speed_profile_imitator": np.mean([v[:m] for v in speed], 0).tolist(),
         "speed_profile_expert": np.mean([v[:m] for v in exp_speed], 0).tolist(),
     }
+
+
+def _mean_speed(per_episode: list[np.ndarray]) -> float | None:
+    """Mean forward speed over all steps; None on tasks without ``x_velocity`` (Pendulum)."""
+    v = np.concatenate(per_episode)
+    return float(np.nanmean(v)) if np.isfinite(v).any() else None
+
+
+def _num(v: float | None) -> str:
+    return "n/a" if v is None else f"{v:.1f}"
 
 
 def plot_profiles(profiles: dict[str, dict[str, Any]], path: Path) -> Path:
@@ -130,24 +140,26 @@ def plot_profiles(profiles: dict[str, dict[str, Any]], path: Path) -> Path:
     for k, name in enumerate(names):
         p = profiles[name]
         axes[0].bar(x + k * w - 0.4 + w / 2, p["imitation_mse_per_dim"], w, label=name)
-        axes[1].bar(x + k * w - 0.4 + w / 2, p["mean_abs_action_imitator"], w, label=name)
+        xs = x + k * w - 0.4 + w / 2
+        axes[1].bar(xs, p["mean_abs_action_imitator"], w, label=f"{name}: imitator")
+        axes[1].plot(
+            xs,
+            p["mean_abs_action_expert"],
+            "_",
+            color="black",
+            markersize=12,
+            mew=2,
+            label="expert on that imitator's true states" if k == 0 else None,
+        )
         axes[2].plot(
-            p["speed_profile_imitator"], label=f"{name} (mean {p['speed_imitator_mean']:.1f})"
+            p["speed_profile_imitator"], label=f"{name} (mean {_num(p['speed_imitator_mean'])})"
         )
     first = profiles[names[0]]
-    axes[1].plot(
-        x,
-        first["mean_abs_action_expert"],
-        "k_",
-        markersize=20,
-        mew=2,
-        label="expert on the same states",
-    )
     axes[2].plot(
         first["speed_profile_expert"],
         color="black",
         alpha=0.6,
-        label=f"expert undelayed (mean {first['speed_expert_undelayed_mean']:.1f})",
+        label=f"expert undelayed (mean {_num(first['speed_expert_undelayed_mean'])})",
     )
     axes[0].set(
         title="imitation error per action dim\n(imitator vs expert on the true state)",
@@ -179,7 +191,10 @@ def main(argv: list[str] | None = None) -> int:
     a = p.parse_args(argv)
     torch.set_num_threads(1)
     if a.cmd == "final":
-        out = {str(t): final_scores(t, a.episodes) for t in a.trials}
+        done = [t for t in a.trials if (t / "result.json").is_file()]
+        for t in sorted(set(a.trials) - set(done)):
+            print(f"{t}: not finished, skipped")
+        out = {str(t).rstrip("/"): final_scores(t, a.episodes) for t in done}
         write_json_atomic(a.out, out)
         for t, v in out.items():
             print(f"{t}: {v['mean']:.1f} over {v['episodes']} episodes")
