@@ -56,7 +56,8 @@ delay adds on top of that, i.e. latency won back. (b) + (c) = DIDA - naive. (d) 
 learner that optimises the delayed fills directly wins back: delayed FQI, the same FQI on the
 bar-close state with its rewards paid at the fills {{ delay }} s later (its iteration chosen on
 the validation year under that delay). Columns are points of return, estimate [95 % interval].</p>
-{% if c %}<p><b>Why (c) is near zero here by construction.</b> DIDA's label is the expert's
+{% if c %}<p><b>{% if c.world == 'bars' %}Why (c) is near zero here by construction.{% else %}How
+far DIDA's labels are from the naive actions.{% endif %}</b> DIDA's label is the expert's
 action on the state at the fill instant, priced by the label world <code>{{ c.world }}</code>;
 its input is the agent's state at the bar close. On {{ year }} those two states differ by
 {{ '%.3f' % c.gap }} pip per feature on average, against features of {{ '%.2f' % c.size_min }} to
