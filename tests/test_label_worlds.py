@@ -264,3 +264,29 @@ def test_bars_world_labels_are_the_naive_actions_except_where_the_gap_flips_them
     g = state_gap(m, 10.0)
     assert g["mean_abs_gap"] == pytest.approx(float(gap.mean()))
     assert g["gap_per_feature"]["ret_1m"] == pytest.approx(float(gap[..., 0].mean()))
+
+
+def test_cli_label_world_option_and_refusals(tmp_path, capsys):
+    """``--label-world`` is documented in ``--help`` with every trainable world; an
+    unknown or tick-only world is one sentence and exit status 2, before any work."""
+    from fxdelay.cli.main import build_parser, main
+
+    text = build_parser().parse_args(["backtest", "--year", "2019"])
+    assert text.label_world == "bars" and text.no_delayed_fqi is False
+    args = [
+        "backtest",
+        "--year",
+        "2019",
+        "--data-dir",
+        str(tmp_path),
+        "--reports-dir",
+        str(tmp_path),
+    ]
+    for world, sentence in (
+        ("tick", "unknown label world 'tick'"),
+        ("fine", "only on the tick days"),
+    ):
+        assert main([*args, "--label-world", world]) == 2
+        err = capsys.readouterr().err
+        assert sentence in err and "Traceback" not in err
+    assert not any(tmp_path.iterdir())  # nothing half-written
