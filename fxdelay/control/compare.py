@@ -1,6 +1,9 @@
 """The paper's control comparison from committed sweep folders: DIDA against the delayed
 baselines at equal environment steps, the delay sweep, and DIDA's imitation variants.
 
+The published blocks ``control.comparison``, ``control.delays``, ``control.variants`` and
+``control.comparison_summary`` (:mod:`fxdelay.reports.publish`) are these tables.
+
 Everything here reads the small files the sweeps commit under ``docs/results/control/``
 (``<folder>/<task>/curves.csv`` and ``results.json``) and writes tables (Markdown and
 JSON) and figures beside them; nothing is trained. :data:`COMPARISON` names, per task and
@@ -66,14 +69,31 @@ COMPARISON: dict[str, dict[str, tuple[str, str]]] = {
         "M-TRPO": ("trpo-Reacher-v5-200000", "m-trpo"),
     },
 }
+#: Per env id, the folder of DIDA's main run (what the published control blocks use).
+MAIN_DIDA: dict[str, str] = {
+    task.rsplit("-d", 1)[0]: methods["DIDA"][0] for task, methods in COMPARISON.items()
+}
 BUDGETS: tuple[int, ...] = (50_000, 100_000, 200_000)
-#: DIDA's imitation variants on HalfCheetah: label -> folder (today's DIDA is
-#: ``halfcheetah-dida``, read at the variants' budget).
+#: DIDA's imitation variants: per task, today's DIDA folder, the budget both are read at,
+#: and label -> variant folder.
+VARIANT_STUDIES: dict[str, tuple[str, int, dict[str, str]]] = {
+    "HalfCheetah-v5-d5": (
+        "halfcheetah-dida",
+        200_000,
+        {
+            "mse, rerun with this code (fused Adam)": "hc-mse-20it",
+            "critic (a)": "hc-critic-20it",
+            "gaussian (b)": "hc-gaussian-20it",
+            "belief (c)": "hc-belief-20it",
+        },
+    ),
+    "Pendulum-v1-d5": ("pendulum-dida10", 100_000, {"belief (c)": "pendulum-belief-10it"}),
+}
+#: label -> folder of every variant run (they are never a task's main DIDA run)
 VARIANTS: dict[str, str] = {
-    "mse, rerun with this code (fused Adam)": "hc-mse-20it",
-    "critic (a)": "hc-critic-20it",
-    "gaussian (b)": "hc-gaussian-20it",
-    "belief (c)": "hc-belief-20it",
+    f"{label}, {task.split('-')[0]}": folder
+    for task, (_, _, vs) in VARIANT_STUDIES.items()
+    for label, folder in vs.items()
 }
 
 
@@ -271,22 +291,33 @@ def plot_comparison(task: str, methods: Mapping[str, Curves], path: Path) -> Pat
     return path
 
 
-def variant_rows(root: Path, budget: int = 200_000) -> list[dict[str, Any]]:
-    """Today's DIDA and each imitation variant on HalfCheetah at ``budget`` own steps."""
-    task = "HalfCheetah-v5-d5"
-    base = read_curves(root, "halfcheetah-dida", task, "dida")
+def variant_rows(root: Path) -> list[dict[str, Any]]:
+    """Per :data:`VARIANT_STUDIES` task: today's DIDA and each imitation variant that ran,
+    at the study's budget, paired by seed."""
+    rows: list[dict[str, Any]] = []
+    for task, (base_folder, budget, variants) in VARIANT_STUDIES.items():
+        rows += _variant_rows(root, task, base_folder, budget, variants)
+    return rows
+
+
+def _variant_rows(
+    root: Path, task: str, base_folder: str, budget: int, variants: Mapping[str, str]
+) -> list[dict[str, Any]]:
+    base = read_curves(root, base_folder, task, "dida")
     rows: list[dict[str, Any]] = []
     if base is None or not base.at(budget):
         return rows
     ref = base.at(budget)
-    rows.append({"variant": "mse (today's DIDA)", "folder": base.folder, "normalised": ref})
-    for label, folder in VARIANTS.items():
+    common = {"task": task, "budget": budget}
+    found = []
+    for label, folder in variants.items():
         c = read_curves(root, folder, task, "dida")
         if c is None or not c.at(budget):
             continue
         vals = c.at(budget)
-        rows.append(
+        found.append(
             {
+                **common,
                 "variant": label,
                 "folder": folder,
                 "normalised": vals,
@@ -294,7 +325,10 @@ def variant_rows(root: Path, budget: int = 200_000) -> list[dict[str, Any]]:
                 "final30": _final30(root / folder, c),
             }
         )
-    return rows
+    if not found:
+        return rows
+    today = {**common, "variant": "mse (today's DIDA)", "folder": base.folder, "normalised": ref}
+    return [today, *found]
 
 
 def _final30(folder: Path, c: Curves) -> dict[int, float] | None:
@@ -308,19 +342,19 @@ def _final30(folder: Path, c: Curves) -> dict[int, float] | None:
     return out
 
 
-def variants_markdown(rows: Sequence[Mapping[str, Any]], budget: int = 200_000) -> str:
+def variants_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
     lines = [
-        f"| HalfCheetah-v5, delay 5, {budget:,} own steps | seeds | normalised (10 test "
-        "episodes, mean ± std) | variant − today's DIDA, paired (95 % t) | final policy on 30 "
-        "test episodes, normalised | folder |",
-        "|---|---|---|---|---|---|",
+        "| task, delay 5 | own env steps (budget of this row) | imitation step | seeds | "
+        "normalised (10 test episodes, mean ± std) | variant − today's DIDA, paired (95 % t) "
+        "| final policy on 30 test episodes, normalised | folder |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         diff = _fmt_diff(r["minus_today"]) if "minus_today" in r else ""
         f30 = r.get("final30")
         f30s = _fmt_ms(list(f30.values())) if f30 else "not run"
         lines.append(
-            f"| {r['variant']} | {len(r['normalised'])} | "
+            f"| {r['task']} | {r['budget']:,} | {r['variant']} | {len(r['normalised'])} | "
             f"{_fmt_ms(list(r['normalised'].values()))} | {diff} | {f30s} | `{r['folder']}/` |"
         )
     return "\n".join(lines) + "\n"
@@ -415,9 +449,6 @@ def plot_delays(rows: Sequence[Mapping[str, Any]], path: Path) -> Path:
     return path
 
 
-START, END = "<!-- control-comparison:start -->", "<!-- control-comparison:end -->"
-
-
 def summary_paragraph(payload: Mapping[str, Any]) -> str:
     """One paragraph (Markdown) of the equal-budget verdicts, from :func:`render`'s payload:
     per task, at the largest budget both DIDA and a baseline reached, DIDA − baseline."""
@@ -453,17 +484,6 @@ def summary_paragraph(payload: Mapping[str, Any]) -> str:
     return head + " ".join(parts)
 
 
-def write_paragraph(doc: Path, text: str) -> bool:
-    """Replace what stands between :data:`START` and :data:`END` in ``doc`` (False: no markers)."""
-    body = doc.read_text()
-    if START not in body or END not in body:
-        return False
-    pre, rest = body.split(START, 1)
-    _, post = rest.split(END, 1)
-    doc.write_text(f"{pre}{START}\n{text}\n{END}{post}")
-    return True
-
-
 def render(root: Path) -> dict[str, Any]:
     """Write ``comparison.md``, ``comparison.json`` and one figure per task under ``root``."""
     data = load_comparison(root)
@@ -494,16 +514,8 @@ def main(argv: list[str] | None = None) -> int:
         default="docs/results/control",
         help="folder of the committed sweep folders (default docs/results/control)",
     )
-    p.add_argument(
-        "--doc",
-        default="docs/control.md",
-        help="Markdown file whose control-comparison block gets the summary paragraph "
-        "(default docs/control.md; skipped when it has no markers)",
-    )
     a = p.parse_args(argv)
     out = render(Path(a.root))
-    if Path(a.doc).is_file() and write_paragraph(Path(a.doc), out["paragraph"]):
-        print(f"updated the summary paragraph in {a.doc}")
     print((Path(a.root) / "comparison.md").read_text())
     print(f"figures: {', '.join(out['figures'].values())}")
     return 0
