@@ -114,18 +114,25 @@ class RunConfig:
 
 @dataclass(frozen=True)
 class Stage:
-    """One trained stage of a grid: the expert of ``seed`` (``delay_s`` None), or its
-    DIDA run at ``delay_s`` (``full``: the full iteration count off the main delay, see
-    :meth:`RunConfig.dida_run`), under ``config``."""
+    """One trained stage of a grid: the expert of ``seed`` (``delay_s`` None), its DIDA
+    run at ``delay_s`` (``full``: the full iteration count off the main delay, see
+    :meth:`RunConfig.dida_run`), or (``delayed_fqi``) its delayed FQI at ``delay_s``
+    (:meth:`Pipeline.delayed_fqi`, the expert's FQI settings), under ``config``."""
 
     config: RunConfig
     seed: int
     delay_s: float | None = None
     full: bool = False
+    delayed_fqi: bool = False
 
     @property
     def is_expert(self) -> bool:
         return self.delay_s is None
+
+    @property
+    def needs_expert(self) -> bool:
+        """A DIDA run imitates its seed's expert: it trains after it."""
+        return not self.is_expert and not self.delayed_fqi
 
 
 @dataclass(frozen=True)
@@ -155,6 +162,8 @@ def _build_stage(job: _StageJob, folder: Path) -> str:
         pipe = Pipeline(s.config, job.data_dir, job.root)
     if s.is_expert:
         pipe.expert(s.seed)
+    elif s.delayed_fqi:
+        pipe.delayed_fqi(s.seed, s.delay_s)
     else:
         pipe.dida(s.seed, s.delay_s, full=s.full)
     return str(folder)
@@ -338,12 +347,17 @@ class Pipeline:
     def stage_folder(self, stage: Stage) -> Path:
         if stage.is_expert:
             return expert_dir(self.root, stage.config.expert, stage.seed)
+        if stage.delayed_fqi:
+            assert stage.delay_s is not None
+            cfg = delayed_fqi_config(stage.config.expert, stage.delay_s)
+            return expert_dir(self.root, cfg, stage.seed)
         return stage.config.dida_run(stage.seed, stage.delay_s, full=stage.full).folder(self.root)
 
     def train(self, stages: Sequence[Stage], runner: Runner | None = None) -> None:
         """Train the missing ``stages`` (of any configurations over this store and
         root) as one grid through ``runner`` (default: in this process, one after the
-        other): the experts first, since each DIDA run needs its seed's expert. A stage
+        other): the experts (and delayed FQI) first, since each DIDA run needs its seed's
+        expert. A stage
         already finished is skipped; what is trained is deterministic, so the studies
         that then read the stages give the same numbers whichever runner trained them.
         """
@@ -354,7 +368,8 @@ class Pipeline:
         root = str(self.root.resolve())
         # in this process, the other configurations' jobs report through this cache too
         caches = [self.with_config(c) for c in {s.config for s in stages} - {self.config}]
-        for group in ([s for s in stages if s.is_expert], [s for s in stages if not s.is_expert]):
+        first = [s for s in stages if not s.needs_expert]  # experts, delayed FQI
+        for group in (first, [s for s in stages if s.needs_expert]):
             jobs: dict[str, Job] = {}
             for s in group:
                 name = str(self.stage_folder(s).resolve().relative_to(root))

@@ -45,8 +45,12 @@ def test_the_plan_names_every_stage_once_per_folder(eurusd_store, tmp_path):
     pipe = Pipeline(GRID, data_dir=eurusd_store, reports_root=tmp_path, progress=None)
     stages = plan(pipe, REQUEST)
     folders = {pipe.stage_folder(s) for s in stages}
-    # 2 experts, 2 DIDA runs at the main delay (10 s, also the sweep's), 2 at 30 s
-    assert len(folders) == 6 and sum(s.is_expert for s in stages) == 2
+    # 2 experts, 2 DIDA runs at the main delay (10 s, also the sweep's), 2 at 30 s, and
+    # the 2 delayed FQI runs of the year's table (term (d))
+    assert len(folders) == 8 and sum(s.is_expert for s in stages) == 2
+    assert sum(s.delayed_fqi for s in stages) == 2 and all(
+        f.is_relative_to(tmp_path) for f in folders
+    )
 
 
 def test_a_two_seed_grid_on_local_ray_gives_the_sequential_numbers(eurusd_store, tmp_path):
@@ -58,6 +62,7 @@ def test_a_two_seed_grid_on_local_ray_gives_the_sequential_numbers(eurusd_store,
     seq_pipe, seq = _report(tmp_path / "seq", eurusd_store, SequentialRunner(), said)
     assert sum("training FQI" in m for m in said) == 2  # the grid trained here, in process
     ray_pipe, ray = _report(tmp_path / "ray", eurusd_store, make_runner("ray", num_cpus=2))
+    assert {"dfqi_seed0", "dfqi_seed1"} <= set(ray.year.results)  # trained on Ray too
     pd.testing.assert_frame_equal(ray.year.stats_table(), seq.year.stats_table(), check_exact=True)
     pd.testing.assert_frame_equal(
         ray.get("latency").table, seq.get("latency").table, check_exact=True

@@ -14,7 +14,7 @@ key is ``dfqi_seed<k>``, so the year's comparison gives it intervals and the ter
 from __future__ import annotations
 
 from fxdelay.market.market import Market
-from fxdelay.pipeline import Pipeline
+from fxdelay.pipeline import Pipeline, Stage
 from fxdelay.studies.year import Policy
 
 
@@ -30,4 +30,15 @@ def delayed_fqi_policies(cache: Pipeline, year: int, seed: int, market: Market) 
     return [Policy(f"dfqi_seed{seed}", name, learner.table(market), delay)]
 
 
-__all__ = ["delayed_fqi_policies"]
+def delayed_fqi_stages(cache: Pipeline, request: object) -> list[Stage]:
+    """The delayed FQI runs the policies read, for a runner's grid."""
+    cfg = cache.config
+    delay = cfg.market.delay_s
+    if not cfg.delayed_fqi or not 0 < delay <= 60:
+        return []
+    return [Stage(cfg, s, delay, delayed_fqi=True) for s in cfg.seeds]
+
+
+delayed_fqi_policies.stages = delayed_fqi_stages  # type: ignore[attr-defined]
+
+__all__ = ["delayed_fqi_policies", "delayed_fqi_stages"]

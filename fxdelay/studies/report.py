@@ -104,13 +104,20 @@ class YearReport:
 
 
 def plan(
-    cache: Pipeline, request: YearRequest, sections: Sequence[Study] | None = None
+    cache: Pipeline,
+    request: YearRequest,
+    sections: Sequence[Study] | None = None,
+    extra: Sequence[year_study.PolicySource] | None = None,
 ) -> list[Stage]:
     """Every stage the report reads that can be known up front: the year's own, and
-    those of each study that declares them (a ``stages(cache, request)`` attribute of
-    its report function)."""
+    those of each study and policy source that declares them (a
+    ``stages(cache, request)`` attribute of its function)."""
     out = year_study.year_stages(cache)
-    for study in SECTIONS if sections is None else sections:
+    studies = [
+        *(SECTIONS if sections is None else sections),
+        *(POLICIES if extra is None else extra),
+    ]
+    for study in studies:
         stages = getattr(study, "stages", None)
         if stages is not None:
             out += stages(cache, request)
@@ -133,7 +140,7 @@ def year_report(
     trained in this process when a study first reads it. Either way the stages are the
     same, so are the numbers."""
     if runner is not None:
-        cache.train(plan(cache, request, sections), runner)
+        cache.train(plan(cache, request, sections, extra), runner)
     yr = year_study.evaluate_year(cache, request.year, POLICIES if extra is None else extra)
     out: dict[str, StudyResult] = {}
     for study in SECTIONS if sections is None else sections:
