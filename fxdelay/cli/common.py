@@ -10,7 +10,7 @@ import sys
 from fxdelay.backtest.uncertainty import BootstrapConfig
 from fxdelay.cli.options import add_delay_option
 from fxdelay.common.errors import ConfigError
-from fxdelay.learning.dida import DIDAConfig
+from fxdelay.learning.dida import BETAS, DIDAConfig
 from fxdelay.learning.fqi import FQIConfig, XGBParams
 from fxdelay.learning.imitators import imitator_help, imitator_names
 from fxdelay.market.config import STATES, MarketConfig
@@ -141,7 +141,7 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
     g.add_argument(
         "--beta",
         default=D.dida.beta,
-        choices=["paper", "linear", "exponential"],
+        choices=list(BETAS),
         help="DIDA beta routine",
     )
     g.add_argument(

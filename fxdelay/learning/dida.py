@@ -41,6 +41,10 @@ from fxdelay.learning.imitators import (
     make_imitator,
 )
 
+#: DIDA's beta routines (the share of the expert's actions in iteration i's rollouts),
+#: resolved in :meth:`DIDAConfig.betas`
+BETAS: tuple[str, ...] = ("paper", "linear", "exponential")
+
 
 @dataclass(frozen=True)
 class DIDAConfig:
@@ -58,8 +62,8 @@ class DIDAConfig:
     def __post_init__(self) -> None:
         if self.iterations < 1:
             raise ConfigError("DIDA needs at least one iteration")
-        if self.beta not in ("paper", "linear", "exponential"):
-            raise ConfigError(f"unknown beta routine {self.beta!r} (paper, linear, exponential)")
+        if self.beta not in BETAS:
+            raise ConfigError(f"unknown beta routine {self.beta!r} ({', '.join(BETAS)})")
         cls = imitator_class(self.imitator)
         if self.params is None:
             object.__setattr__(self, "params", cls.Params())
