@@ -141,8 +141,10 @@ def test_learning_blocks_from_the_long_decomposition(tmp_path):
     pd.DataFrame(rows, columns=cols).to_csv(
         tmp_path / "learning_2019" / "decomposition.csv", index=False
     )
+    (tmp_path / "learning_2019" / "manifest.json").write_text('{"config": {"dida_iterations": 5}}')
     r = publish.Results(tmp_path)
     head = learning_headline(r)
+    assert "DIDA runs of 5 iterations" in head
     assert "| expert, 0 s | +3.00 [-1.00, +7.00] | +3.00 ± 1.41 |" in head  # sd of 2, 4 (ddof 1)
     assert "| (a) delay cost | +1.00 [+0.20, +1.80], more than noise |" in head
     assert "no detectable difference (-1.00, interval [-3.00, +1.00])" in head

@@ -850,9 +850,11 @@ def learning_headline(results: Results) -> str:
     rows = [[label, *_learning_cell(g, q, False)] for q, label in LEARN_POLICIES.items()]
     rows += [[label, *_learning_cell(g, q, True)] for q, label in LEARN_TERMS.items()]
     head = ["2019, % of the invested amount", "seed-mean policy [95 % interval]", f"over {n} seeds"]
+    its = results.json("learning_2019/manifest.json")["config"].get("dida_iterations", "?")
     return md_table(head, rows) + (
         f"\n\n{STD_NOTE}. From `docs/results/{LEARNING}` (label world `bars`, linear "
-        "fills; its README describes every column)."
+        f"fills, DIDA runs of {its} iterations, the study's budget; its README describes "
+        "every column)."
     )
 
 
