@@ -29,7 +29,7 @@ def test_documents_use_known_blocks_and_some_exist():
     for doc in publish.documents(REPO):
         names |= {m["name"] for m in publish.BLOCK.finditer(doc.read_text())}
     assert names <= set(publish.BLOCKS)
-    assert {"trading.headline", "control.table", "trading.decomposition"} <= names
+    assert {"learning.headline", "control.table", "trading.decomposition"} <= names
 
 
 def _copy_results(tmp_path):
@@ -47,8 +47,14 @@ def test_changing_one_committed_number_makes_the_check_fail(tmp_path):
     d.loc[row, "Return [%]"] += 1.0  # one number, one seed
     d.to_csv(stats, index=False)
     stale = publish.stale_blocks(REPO, results)
-    assert any(s.endswith("trading.decomposition") for s in stale), stale
-    assert any(s.startswith("README.md") for s in stale), stale
+    assert stale == ["docs/statistics.md: trading.decomposition"], stale
+    # and one number of the default's study: the README's headline goes stale
+    learn = results / "learning_2019" / "decomposition.csv"
+    d = pd.read_csv(learn)
+    d.loc[(d["quantity"] == "dida") & (d["seed"].astype(str) == "0"), "estimate"] += 1.0
+    d.to_csv(learn, index=False)
+    stale = publish.stale_blocks(REPO, results)
+    assert "README.md: learning.headline" in stale, stale
 
 
 def test_changing_a_control_score_makes_the_check_fail(tmp_path):
