@@ -155,4 +155,4 @@ def test_learning_blocks_from_the_long_decomposition(tmp_path):
     assert "| (a) delay cost | +1.00 [+0.20, +1.80], more than noise |" in head
     assert "no detectable difference (-1.00, interval [-3.00, +1.00])" in head
     assert "| (c) DIDA − imitator@0 s | — | — |" in head  # not in the file: a dash, not a number
-    assert learning_worlds(r).count("| bars | linear |") == 1
+    assert learning_worlds(r).count("| bars | linear | 2 |") == 1

@@ -864,10 +864,10 @@ def learning_worlds(results: Results) -> str:
     rows = []
     for (world, fill), g in d.groupby(["world", "fill_model"], sort=False):
         rows.append(
-            [world, fill]
+            [world, fill, int(g["seeds"].max()) if "seeds" in g else "?"]
             + [_learning_cell(g, q, True)[0] for q in ("delay_cost", "adaptation_effect", "dfqi_minus_naive", "dida_minus_naive")]
         )  # fmt: skip
-    head = ["label world", "2019 fills", "(a) delay cost", "(c) DIDA − imitator@0 s", "(d) delayed FQI − naive", "DIDA − naive"]  # fmt: skip
+    head = ["label world", "2019 fills", "seeds", "(a) delay cost", "(c) DIDA − imitator@0 s", "(d) delayed FQI − naive", "DIDA − naive"]  # fmt: skip
     return md_table(head, rows) + (
         "\n\nSeed-mean policies, 2019, points of return; 95 % day-block bootstrap intervals, "
         f"paired on the same days. From `docs/results/{LEARNING}`."
