@@ -23,7 +23,13 @@ def _outputs(nb) -> list[list[tuple]]:
         shown = []
         for o in c.get("outputs", []):
             if o["output_type"] == "stream":
-                shown.append(("stream", o["name"], o["text"]))
+                # the kernel cuts printed text into stream messages as its timing falls
+                # (one chunk on a quiet machine, two under load): compare the text, so
+                # consecutive chunks of one stream are joined
+                if shown and shown[-1][0] == "stream" and shown[-1][1] == o["name"]:
+                    shown[-1] = ("stream", o["name"], shown[-1][2] + o["text"])
+                else:
+                    shown.append(("stream", o["name"], o["text"]))
             elif o["output_type"] in ("execute_result", "display_data"):
                 data = o["data"]
                 if "image/png" in data:
