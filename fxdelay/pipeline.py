@@ -220,6 +220,38 @@ class Pipeline:
         return available_years(self.config.market.symbol, data_dir=self.data_dir)
 
     # -- stages --------------------------------------------------------------------------
+    def _fqi_stage(
+        self,
+        cfg: ExpertConfig,
+        seed: int,
+        tag: str,
+        training: str,
+        price_model: str | None = None,
+    ) -> tuple[Callable[[], Expert], Callable[[Path, dict], Expert]]:
+        """The build and load steps of an FQI stage (the expert, or delayed FQI under
+        ``price_model``'s fills): one training and reuse path for both, told apart only
+        by their configuration and the tag their lines carry."""
+
+        def build() -> Expert:
+            self.say(
+                f"{tag}: {training} on {list(cfg.train_years)}, selecting on {cfg.validation_year}"
+            )
+            return train_expert(
+                cfg,
+                seed,
+                self.market(cfg.train_years, price_model=price_model, train=True),
+                self.market(cfg.validation_year, price_model=price_model, train=True),
+                self.root,
+                progress=self.say,
+            )
+
+        def load(f: Path, man: dict) -> Expert:
+            model = load_expert(f, expect=cfg, manifest=man)
+            self.say(f"{tag}: reusing {f} (iteration {model.iteration})")
+            return model
+
+        return build, load
+
     def expert(self, seed: int, retrain: bool = False, train_missing: bool = True) -> Expert:
         """The expert of ``seed``: reused when its folder is whole, rebuilt (one line naming
         the damaged file) when not, trained when missing. Without ``train_missing``
@@ -229,23 +261,7 @@ class Pipeline:
         cfg = self.config.expert
         folder = expert_dir(self.root, cfg, seed)
 
-        def build() -> Expert:
-            self.say(
-                f"expert seed {seed}: training FQI on {list(cfg.train_years)}, selecting on {cfg.validation_year}"
-            )
-            return train_expert(
-                cfg,
-                seed,
-                self.market(cfg.train_years, train=True),
-                self.market(cfg.validation_year, train=True),
-                self.root,
-                progress=self.say,
-            )
-
-        def load(f: Path, man: dict) -> Expert:
-            expert = load_expert(f, expect=cfg, manifest=man)
-            self.say(f"expert seed {seed}: reusing {f} (iteration {expert.iteration})")
-            return expert
+        build, load = self._fqi_stage(cfg, seed, f"expert seed {seed}", "training FQI")
 
         def missing() -> Expert:
             raise ModelError(
@@ -282,23 +298,7 @@ class Pipeline:
         cfg = delayed_fqi_config(self.config.expert, delay, price_model, fqi)
         tag = f"delayed FQI seed {seed} delay {delay:g}s ({price_model} fills)"
 
-        def build() -> Expert:
-            self.say(
-                f"{tag}: training on {list(cfg.train_years)}, selecting on {cfg.validation_year}"
-            )
-            return train_expert(
-                cfg,
-                seed,
-                self.market(cfg.train_years, price_model=price_model, train=True),
-                self.market(cfg.validation_year, price_model=price_model, train=True),
-                self.root,
-                progress=self.say,
-            )
-
-        def load(f: Path, man: dict) -> Expert:
-            model = load_expert(f, expect=cfg, manifest=man)
-            self.say(f"{tag}: reusing {f} (iteration {model.iteration})")
-            return model
+        build, load = self._fqi_stage(cfg, seed, tag, "training", price_model)
 
         return load_or_build(
             expert_dir(self.root, cfg, seed), what=tag, load=load, build=build, say=self.say

@@ -62,6 +62,7 @@ class LabelWorld:
     series: Callable[[Market, float, int], np.ndarray]
     hindsight: bool = False
     trainable: bool = True
+    seeded: bool = False  # takes a path seed (NAME:SEED), as PriceModelSpec.seeded
 
 
 def _known(market: Market, offset_s: float, seed: int) -> np.ndarray:
@@ -101,6 +102,7 @@ LABEL_WORLDS: dict[str, LabelWorld] = {
             "a seeded Brownian bridge through open and close (bridge:SEED; "
             "default seed: the run's)",
             _on_path(lambda seed: BridgePriceModel(seed=seed)),
+            seeded=True,
         ),
         LabelWorld(
             "line",
@@ -123,8 +125,9 @@ def parse_label_world(name: str, seed: int = 0) -> tuple[LabelWorld, int]:
             f"unknown label world {name!r}; choose one of {', '.join(LABEL_WORLDS)} "
             "(bridge:SEED for a fixed bridge path)"
         )
-    if seed_text and base != "bridge":
-        raise ConfigError(f"label world {base!r} takes no seed (only bridge:SEED does)")
+    if seed_text and not world.seeded:
+        seeded = ", ".join(f"{n}:SEED" for n, w in LABEL_WORLDS.items() if w.seeded)
+        raise ConfigError(f"label world {base!r} takes no seed (only {seeded} does)")
     try:
         path_seed = int(seed_text) if seed_text else int(seed)
     except ValueError as exc:
