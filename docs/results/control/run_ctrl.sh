@@ -12,7 +12,7 @@ cd "$(dirname "$0")/../../.."
 export PYTHONPATH=$PWD OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 OMP_WAIT_POLICY=passive
 PY=${PY:-/work/main/.venv/bin/python}
 mkdir -p reports/ctrl/logs
-what=${1:?usage: run_ctrl.sh pendulum-dida10|hc-variant|pendulum-variant|trpo|pendulum-delays}
+what=${1:?usage: run_ctrl.sh pendulum-dida10|hc-variant|pendulum-variant|variant|trpo|pendulum-delays}
 seed_refs() {  # reuse the committed reference (expert) trials of a task: same spec, same seeds
     local src=docs/results/control/$1/trials/$2/expert dst=reports/ctrl/$3/trials/$2
     [ -d "$src" ] && mkdir -p "$dst" && cp -rn "$src" "$dst/" || true
@@ -34,6 +34,14 @@ pendulum-variant)  # LOSS on Pendulum, ITER x 10k steps (the "does not lose on P
     seed_refs pendulum-dida Pendulum-v1-d5 "$out"
     args=(--envs Pendulum-v1 --methods dida --seeds ${SEEDS:-0 1 2} --iterations "${ITER:-10}"
           --loss "$LOSS" ${WEIGHT:+--loss-weight $WEIGHT}) ;;
+variant)  # LOSS on ENV (Swimmer-v5, Reacher-v5, Walker2d-v5, ...), ITER x 10k steps, SEEDS:
+    # the "does not lose elsewhere" check of issue 22, beside the task's main DIDA folder
+    env=${ENV:?ENV=Swimmer-v5|Reacher-v5|Walker2d-v5}
+    short=$(echo "${env%-v*}" | tr '[:upper:]' '[:lower:]')
+    out=$short-${LOSS:?LOSS=critic|gaussian|belief|mse}-${ITER:-20}it
+    seed_refs "$short-dida" "$env-d5" "$out"
+    args=(--envs "$env" --methods dida --seeds ${SEEDS:-0 1 2} --iterations "${ITER:-20}"
+          --eval-every 5 --loss "$LOSS" ${WEIGHT:+--loss-weight $WEIGHT}) ;;
 trpo)  # M-TRPO and A-TRPO (SB3-contrib defaults; RL-Zoo's on Pendulum) on ENV for STEPS
     env=${ENV:-Pendulum-v1}
     out=trpo-$env-${STEPS:-100000}
@@ -47,8 +55,12 @@ trpo)  # M-TRPO and A-TRPO (SB3-contrib defaults; RL-Zoo's on Pendulum) on ENV f
     args=(--envs "$env" --methods ${METHODS:-m-trpo a-trpo} --seeds ${SEEDS:-0 1 2}
           --baseline-steps "${STEPS:-100000}" --baseline-eval-every "${EVAL:-10000}"
           --baseline-checkpoint-every "${EVAL:-10000}") ;;
-pendulum-delays)  # final return vs delay: DIDA (ITER x 10k) and the TRPO baselines (STEPS)
+pendulum-delays)  # final return vs delay: DIDA (ITER x 10k) and the TRPO baselines (STEPS).
+    # The committed trials (DIDA, the expert references) are read back, so adding
+    # METHODS="dida m-trpo a-trpo" runs only the baselines and the aggregate keeps DIDA
     out=pendulum-delays
+    mkdir -p reports/ctrl/$out
+    [ -d docs/results/control/$out/trials ] && cp -rn docs/results/control/$out/trials reports/ctrl/$out/
     args=(--envs Pendulum-v1 --delays ${DELAYS:-0 2 5 10 15} --methods ${METHODS:-dida}
           --seeds ${SEEDS:-0 1 2} --iterations "${ITER:-10}" --eval-every 5
           --baseline-steps "${STEPS:-100000}" --baseline-eval-every "${EVAL:-20000}"
