@@ -89,3 +89,19 @@ def test_rows_budgets_and_render(root: Path) -> None:
     assert (root / "comparison-HalfCheetah-v5-d5.png").stat().st_size > 0
     assert "DIDA − A-SAC +0.43" in out["paragraph"]
     assert "(beyond noise, 3 paired seeds)" in out["paragraph"]
+
+
+def test_variants_summary_pairs_each_variant_with_todays_dida(tmp_path: Path) -> None:
+    task, budget = "Swimmer-v5-d5", 200_000
+    today = [("dida", s, budget, budget, v) for s, v in ((0, 50.0), (1, 100.0), (2, 0.0))]
+    belief = [("dida", s, budget, budget, v) for s, v in ((0, 60.0), (1, 100.0), (2, 0.0))]
+    _folder(tmp_path, "swimmer-dida", task, today, REFS)
+    _folder(tmp_path, "swimmer-belief-20it", task, belief, REFS)
+    rows = compare.variant_rows(tmp_path)
+    assert [r["variant"] for r in rows] == ["mse (today's DIDA)", "belief (c)"]
+    # normalised: today 0.5, 0.5, 0.5; belief 0.6, 0.5, 0.5 -> differences 0.1, 0, 0
+    assert rows[1]["minus_today"]["mean"] == pytest.approx(0.1 / 3)
+    text = compare.variants_summary(rows)
+    assert text.startswith("**Swimmer-v5** at 200k own steps (today's DIDA 0.50 ± 0.00, 3 seeds)")
+    assert "belief (c) 0.53 ± 0.06 (3 seeds), variant − today's DIDA +0.03 [" in text
+    assert text.endswith("(no detectable difference, 3 paired seeds).")

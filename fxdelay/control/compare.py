@@ -88,6 +88,10 @@ VARIANT_STUDIES: dict[str, tuple[str, int, dict[str, str]]] = {
         },
     ),
     "Pendulum-v1-d5": ("pendulum-dida10", 100_000, {"belief (c)": "pendulum-belief-10it"}),
+    # the "does not lose elsewhere" checks of issue 22 (20 iterations, beside the main run)
+    "Swimmer-v5-d5": ("swimmer-dida", 200_000, {"belief (c)": "swimmer-belief-20it"}),
+    "Reacher-v5-d5": ("reacher-dida", 200_000, {"belief (c)": "reacher-belief-20it"}),
+    "Walker2d-v5-d5": ("walker2d-dida", 200_000, {"belief (c)": "walker2d-belief-20it"}),
 }
 #: label -> folder of every variant run (they are never a task's main DIDA run)
 VARIANTS: dict[str, str] = {
@@ -189,6 +193,10 @@ def paired_difference(a: Mapping[int, float], b: Mapping[int, float]) -> dict[st
 def _fmt_ms(values: Sequence[float]) -> str:
     m, s = mean_std(values)
     return f"{m:.2f}" if math.isnan(s) else f"{m:.2f} ± {s:.2f}"
+
+
+def _seeds(n: int) -> str:
+    return f"{n} seed" + ("" if n == 1 else "s")
 
 
 def _fmt_diff(d: Mapping[str, Any]) -> str:
@@ -358,6 +366,27 @@ def variants_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
             f"{_fmt_ms(list(r['normalised'].values()))} | {diff} | {f30s} | `{r['folder']}/` |"
         )
     return "\n".join(lines) + "\n"
+
+
+def variants_summary(rows: Sequence[Mapping[str, Any]]) -> str:
+    """One sentence per task of the variants table: each variant against today's DIDA at
+    the study's budget, with its paired interval (for the README)."""
+    parts = []
+    for task in dict.fromkeys(r["task"] for r in rows):
+        bits = [
+            f"{r['variant']} {_fmt_ms(list(r['normalised'].values()))} "
+            f"({_seeds(len(r['normalised']))}), variant − today's DIDA "
+            f"{_fmt_diff(r['minus_today'])}"
+            for r in rows
+            if r["task"] == task and "minus_today" in r
+        ]
+        today = next(r for r in rows if r["task"] == task and "minus_today" not in r)
+        parts.append(
+            f"**{task.replace('-d5', '')}** at {today['budget'] // 1000}k own steps (today's "
+            f"DIDA {_fmt_ms(list(today['normalised'].values()))}, "
+            f"{_seeds(len(today['normalised']))}): " + "; ".join(bits) + "."
+        )
+    return " ".join(parts)
 
 
 def delay_rows(root: Path) -> list[dict[str, Any]]:

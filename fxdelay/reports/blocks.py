@@ -439,6 +439,13 @@ def control_variants(results: Results) -> str:
     return compare.variants_markdown(compare.variant_rows(results.root / "control"))
 
 
+def control_variants_summary(results: Results) -> str:
+    """The variants table in one sentence per task (:func:`fxdelay.control.compare.variants_summary`)."""
+    from fxdelay.control import compare
+
+    return compare.variants_summary(compare.variant_rows(results.root / "control"))
+
+
 def control_comparison_summary(results: Results) -> str:
     """The one-paragraph verdict of the equal-budget comparison, per task and baseline."""
     from fxdelay.control import compare

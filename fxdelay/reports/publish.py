@@ -97,6 +97,7 @@ BLOCKS: dict[str, Renderer] = {
     "control.comparison": blocks.control_comparison,
     "control.delays": blocks.control_delays,
     "control.variants": blocks.control_variants,
+    "control.variants_summary": blocks.control_variants_summary,
     "control.comparison_summary": blocks.control_comparison_summary,
     "bench.summary": blocks.bench_summary,
     "imitators.cost": blocks.imitators_cost,
