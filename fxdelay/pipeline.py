@@ -366,8 +366,12 @@ class Pipeline:
         # a worker elsewhere gets absolute paths; a job in this process, this cache's own
         store = self.data_dir if local else str(store_dir(self.data_dir).resolve())
         root = str(self.root.resolve())
-        # in this process, the other configurations' jobs report through this cache too
-        caches = [self.with_config(c) for c in {s.config for s in stages} - {self.config}]
+        # in this process, the other configurations' jobs run in the cache already open for
+        # them (its markets, its progress), else in one that reports through this cache
+        caches = [
+            _OPEN.get(_cache_key(c, self.data_dir, self.root)) or self.with_config(c)
+            for c in {s.config for s in stages} - {self.config}
+        ]
         first = [s for s in stages if not s.needs_expert]  # experts, delayed FQI
         for group in (first, [s for s in stages if s.needs_expert]):
             jobs: dict[str, Job] = {}

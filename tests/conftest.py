@@ -125,3 +125,53 @@ def tick_store(eurusd_ticks: Path, tmp_path_factory: pytest.TempPathFactory) -> 
 
 
 # ============================ end of section fxdelay.data ============================
+
+
+# =====================================================================================
+# Section: the five other major pairs (owner: fxdelay.studies.pairs)
+#
+# ../shared/data/fx-majors/raw holds HistData M1 bid bars of GBP-USD, USD-JPY, USD-CHF,
+# AUD-USD and USD-CAD for 2017-2019 (its SOURCES.md), never committed.
+#
+#   majors_raw          Path of ../shared/data/fx-majors/raw, or skip (fail on CI).
+#   majors_files(raw, pair)  the three yearly files of ``pair`` (e.g. "USDJPY").
+#   pairs_store         Data dir of a store holding the EURUSD 2016-2019 series and the
+#                       USDJPY 2017-2019 files (a copy of eurusd_store plus one import,
+#                       once per session). Read-only.
+# =====================================================================================
+
+MAJORS_RAW = SHARED / "data" / "fx-majors" / "raw"
+
+
+def majors_files(raw: Path, pair: str) -> list[Path]:
+    low = pair.lower()
+    return [
+        raw
+        / "parrondo__deeptrading"
+        / "data"
+        / "raw"
+        / low
+        / f"HISTDATA_COM_ASCII_{pair}_M1_2017.zip",
+        raw / "shengsheng555__FFML" / f"HISTDATA_COM_ASCII_{pair}_M12018.zip",
+        raw / "shengsheng555__FFML" / f"HISTDATA_COM_ASCII_{pair}_M12019.zip",
+    ]
+
+
+@pytest.fixture(scope="session")
+def majors_raw() -> Path:
+    return require_shared(MAJORS_RAW)
+
+
+@pytest.fixture(scope="session")
+def pairs_store(
+    eurusd_store: Path, majors_raw: Path, tmp_path_factory: pytest.TempPathFactory
+) -> Path:
+    from fxdelay.data import import_files
+
+    data_dir = tmp_path_factory.mktemp("pairs_store") / "store"
+    shutil.copytree(eurusd_store, data_dir)
+    import_files(majors_files(majors_raw, "USDJPY"), symbol="USDJPY", data_dir=data_dir)
+    return data_dir
+
+
+# ======================= end of section fxdelay.studies.pairs ========================

@@ -8,7 +8,7 @@ import time
 from fxdelay.cli.common import add_run_options, command_line, run_config_from_args
 from fxdelay.cli.options import add_runner_options, runner_from_args
 from fxdelay.common.errors import ConfigError
-from fxdelay.pipeline import Pipeline
+from fxdelay.pipeline import Pipeline, RunConfig
 from fxdelay.reports import write_year_report
 from fxdelay.studies import YearRequest, year_report
 from fxdelay.studies.spreads import MODES
@@ -52,7 +52,22 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="retrain: experts and DIDA trained per spread (default); replay: the main "
         "run's policies, actions unchanged, replayed at each spread (seconds)",
     )
-    p.add_argument("--out", default=None, help="report folder (default <reports-dir>/<year>)")
+    p.add_argument(
+        "--symbols",
+        nargs="+",
+        default=None,
+        metavar="PAIR",
+        help="the cross-pair table instead of one pair's report: every pair named (e.g. "
+        "EURUSD GBPUSD USDJPY USDCHF AUDUSD USDCAD) on the same test year, each trained on "
+        "the training years it has (or --train for all), into <reports-dir>/pairs_<year>/ "
+        "(replaces --symbol)",
+    )
+    p.add_argument(
+        "--out",
+        default=None,
+        help="report folder (default <reports-dir>/<year>, or <reports-dir>/pairs_<year> "
+        "with --symbols)",
+    )
     g = p.add_argument_group(
         "runner",
         "the missing stages (seeds x delays x spreads) are trained as one grid first; with "
@@ -65,6 +80,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 def _backtest(a: argparse.Namespace) -> int:
     started = time.perf_counter()
     cfg = run_config_from_args(a)
+    if a.symbols is not None:
+        return _pairs(a, cfg, started)
     if a.year == cfg.validation_year:
         raise ConfigError(
             f"{a.year} is the validation year; choose a test year the models did not select on"
@@ -95,5 +112,29 @@ def _backtest(a: argparse.Namespace) -> int:
     spreads = report.get("spreads")
     if spreads is not None:
         print(spreads.verdict)
+    print(f"report: {out / 'report.html'}  ({time.perf_counter() - started:.0f} s)")
+    return 0
+
+
+def _pairs(a: argparse.Namespace, cfg: RunConfig, started: float) -> int:
+    """``--symbols``: the cross-pair table (:mod:`fxdelay.studies.pairs`)."""
+    from fxdelay.studies.pairs import PairsRequest, pairs
+
+    for opt, value in (("--delays", a.delays), ("--spreads", a.spreads)):
+        if value is not None:
+            raise ConfigError(f"{opt} is for one pair's report; leave it out with --symbols")
+    request = PairsRequest(a.year, tuple(a.symbols), None if a.train is None else tuple(a.train))
+    pipe = Pipeline(cfg, a.data_dir, a.reports_dir)
+    result = pairs(pipe, request, runner_from_args(a))
+    out = write_year_report(
+        [result.section],
+        a.out or pipe.root / f"pairs_{a.year}",
+        title=f"fxdelay cross-pair report {a.year}",
+        command=command_line(),
+        say=pipe.say,
+        kind="pairs-report",
+    )
+    print(result.shown().to_string(index=False))
+    print("\n".join(result.sentences()))
     print(f"report: {out / 'report.html'}  ({time.perf_counter() - started:.0f} s)")
     return 0

@@ -74,9 +74,10 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
         "--train",
         type=int,
         nargs="+",
-        default=list(D.train_years),
+        default=None,
         metavar="YEAR",
-        help="training years",
+        help=f"training years (default {' '.join(map(str, D.train_years))}; with --symbols, "
+        "each pair's of these it has unless given)",
     )
     g.add_argument(
         "--validation", type=int, default=D.validation_year, metavar="YEAR", help="validation year"
@@ -220,7 +221,7 @@ def run_config_from_args(a: argparse.Namespace) -> RunConfig:
         market=market,
         fqi=fqi,
         dida=dida,
-        train_years=tuple(a.train),
+        train_years=tuple(D.train_years if a.train is None else a.train),
         validation_year=a.validation,
         seeds=tuple(a.seeds),
         sweep_iterations=a.sweep_iterations,

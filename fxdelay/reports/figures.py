@@ -12,11 +12,17 @@ from pathlib import Path
 
 from fxdelay.common.errors import ConfigError
 from fxdelay.reports.heatmap import plot_policy_heatmap
-from fxdelay.reports.plots import plot_equity, plot_iteration_scores, plot_latency
+from fxdelay.reports.plots import (
+    plot_equity,
+    plot_intervals,
+    plot_iteration_scores,
+    plot_latency,
+)
 from fxdelay.studies.section import (
     EquityFigure,
     Figure,
     HeatmapFigure,
+    IntervalsFigure,
     LatencyFigure,
     ScoresFigure,
 )
@@ -31,6 +37,9 @@ DRAWINGS: dict[type, Callable[..., object]] = {
     EquityFigure: lambda f, path: plot_equity(f.daily, f.title, path),
     ScoresFigure: _scores,
     LatencyFigure: lambda f, path: plot_latency(f.sweep, f.title, path),
+    IntervalsFigure: lambda f, path: plot_intervals(
+        f.labels, f.estimates, f.lows, f.highs, f.title, f.ylabel, path
+    ),
     HeatmapFigure: lambda f, path: plot_policy_heatmap(
         f.actions, f.days, f.session_start_min, f.title, path
     ),

@@ -1,8 +1,9 @@
-"""The report's figures: equity curves, per-iteration validation scores, latency curve."""
+"""The report's figures: equity curves, per-iteration validation scores, latency curve,
+estimates with their intervals."""
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -126,3 +127,42 @@ def plot_latency(sweep: pd.DataFrame, title: str, path: Path) -> None:
                 color="#2ca02c",
             )
     finish(fig, ax, "execution delay (s)", "return, % of invested amount", title, path)
+
+
+def plot_intervals(
+    labels: Sequence[str],
+    estimates: Sequence[float],
+    lows: Sequence[float],
+    highs: Sequence[float],
+    title: str,
+    ylabel: str,
+    path: Path,
+) -> None:
+    """One point per label with its interval as an error bar; an interval that
+    excludes zero is drawn filled, one that holds it hollow (no detectable difference)."""
+    fig = Figure(figsize=(max(6.0, 1.2 * len(labels) + 2), 4), dpi=110)
+    ax = fig.subplots()
+    x = np.arange(len(labels))
+    y = np.asarray(estimates, dtype=float)
+    low, high = np.asarray(lows, dtype=float), np.asarray(highs, dtype=float)
+    apart = (low > 0) | (high < 0)
+    ax.axhline(0, color="black", lw=0.6)
+    for mask, face, label in (
+        (apart, "#d62728", "95 % interval excludes 0"),
+        (~apart, "white", "95 % interval holds 0 (no detectable difference)"),
+    ):
+        if mask.any():
+            ax.errorbar(
+                x[mask],
+                y[mask],
+                yerr=[y[mask] - low[mask], high[mask] - y[mask]],
+                fmt="o",
+                ms=7,
+                capsize=4,
+                color="#d62728",
+                markerfacecolor=face,
+                label=label,
+            )
+    ax.set_xticks(x, list(labels), fontsize=8)
+    ax.set_xlim(-0.6, len(labels) - 0.4)
+    finish(fig, ax, None, ylabel, title, path)

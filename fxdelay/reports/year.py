@@ -93,12 +93,14 @@ def write_year_report(
     command: str = "",
     title: str | None = None,
     say: Callable[[str], None] | None = None,
+    kind: str = "year-report",
 ) -> Path:
     """Write the report folder of ``sections`` to ``out`` (replacing it whole).
 
     The manifest records the sections' ``manifest`` entries (one of them the
-    ``config``), every file, the versions and ``command``. The page's title is
-    ``title``, or its first top-level heading.
+    ``config``), every file, the versions and ``command``, under ``kind`` (another
+    page, e.g. the cross-pair table's ``pairs-report``, is the same machinery). The
+    page's title is ``title``, or its first top-level heading.
     """
     out = Path(out)
     fields: dict[str, Any] = {}
@@ -118,9 +120,7 @@ def write_year_report(
                 draw(fig, tmp / fig.file)
             payload.update(section.payload)
         write_json_atomic(tmp / "stats.json", payload)
-        man = read_json(
-            write_manifest(tmp, kind="year-report", config=config, **fields, command=command)
-        )
+        man = read_json(write_manifest(tmp, kind=kind, config=config, **fields, command=command))
         parts = [
             {"title": s.title, "level": s.level, "html": render_section(s, tmp)} for s in sections
         ]

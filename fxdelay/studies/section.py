@@ -88,6 +88,18 @@ class HeatmapFigure(Figure):
 
 
 @dataclass(frozen=True)
+class IntervalsFigure(Figure):
+    """One estimate per label with its interval as an error bar, and the zero line
+    (e.g. the delay cost per currency pair)."""
+
+    labels: tuple[str, ...] = ()
+    estimates: tuple[float, ...] = ()
+    lows: tuple[float, ...] = ()
+    highs: tuple[float, ...] = ()
+    ylabel: str = ""
+
+
+@dataclass(frozen=True)
 class Section:
     """One part of a report page (see the module docstring).
 
@@ -115,6 +127,7 @@ __all__ = [
     "EquityFigure",
     "Figure",
     "HeatmapFigure",
+    "IntervalsFigure",
     "LatencyFigure",
     "ScoresFigure",
     "Section",
