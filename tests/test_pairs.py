@@ -131,3 +131,32 @@ def test_a_pair_it_cannot_run_is_one_sentence_and_nothing_written(
     assert err.startswith("fxdelay: error:") and len(err.strip().splitlines()) == 1
     assert words in err
     assert not any(tmp_path.iterdir())  # nothing trained, nothing half-written
+
+
+def test_published_block_from_the_runs_own_files(pairs_run: Path, tmp_path: Path) -> None:
+    """The README block renders the committed files: one row per pair with its years,
+    and the words of (a) chosen by its interval."""
+    import shutil
+
+    from fxdelay.reports.blocks import pairs_table
+    from fxdelay.reports.publish import Results
+
+    dst = tmp_path / "pairs_2019"
+    dst.mkdir()
+    for f in ("pairs.csv", "manifest.json"):
+        shutil.copy(pairs_run / "pairs_2019" / f, dst / f)
+    timing = {"command": "fxdelay backtest --symbols ...", "commit": "0123456789abcdef"}
+    (dst / "timing.json").write_text(json.dumps({**timing, "figures": {"wall_s": 600.0}}))
+    block = pairs_table(Results(tmp_path))
+    table = pd.read_csv(dst / "pairs.csv")
+    lines = [x for x in block.splitlines() if x.startswith("| ")]
+    assert len(lines) == 1 + len(table)  # the header, one row per pair
+    assert lines[1].startswith("| EURUSD | 2016-2017 | 2018 |")
+    assert lines[2].startswith("| USDJPY | 2017 | 2018 |")
+    for line, (_, r) in zip(lines[1:], table.iterrows(), strict=True):
+        apart = r.delay_cost_ci_low > 0 or r.delay_cost_ci_high < 0
+        assert ("more than noise" in line) == apart
+        assert ("no detectable difference" in line) == (not apart)
+    n = int(table["delay_cost_detectable"].sum())
+    assert f"(a) is detectable from zero on {n} of 2 pairs" in block
+    assert "commit `0123456789`" in block and "10 min wall" in block

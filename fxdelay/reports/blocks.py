@@ -872,3 +872,60 @@ def learning_worlds(results: Results) -> str:
         "\n\nSeed-mean policies, 2019, points of return; 95 % day-block bootstrap intervals, "
         f"paired on the same days. From `docs/results/{LEARNING}`."
     )
+
+
+# --- issue 24: the cross-pair table (docs/results/pairs_2019/) ---------------------------
+
+PAIRS = "pairs_2019"
+PAIR_POLICIES = {
+    "expert": "expert, 0 s",
+    "naive": "expert naive",
+    "dida": "DIDA",
+    "dfqi": "delayed FQI",
+}
+
+
+def _years(cell: object) -> str:
+    years = sorted(int(y) for y in str(cell).split())
+    return f"{years[0]}-{years[-1]}" if len(years) > 1 else str(years[0])
+
+
+def pairs_table(results: Results) -> str:
+    """Per pair: its years, the seed-mean policies, the delay cost (a) in words chosen by
+    its interval, and trades per day; then which pairs' (a) is detectable from zero."""
+    d = results.csv(f"{PAIRS}/pairs.csv")
+    timing = results.json(f"{PAIRS}/timing.json")
+    delay = results.json(f"{PAIRS}/manifest.json")["config"]
+    delay_s = next(iter(delay.values()))["market"]["delay_s"]
+    rows = []
+    for _, r in d.iterrows():
+        cells = [r.symbol, _years(r.train_years), str(r.validation_year)]
+        for k in PAIR_POLICIES:
+            est = r[f"{k}_return_pct"]
+            cells.append(
+                "—" if pd.isna(est) else ci_text(interval(est, r[f"{k}_ci_low"], r[f"{k}_ci_high"]))
+            )
+        cost = interval(r.delay_cost, r.delay_cost_ci_low, r.delay_cost_ci_high, r.delay_cost_p)
+        cells += [verdict(cost), p_text(cost.p_value)]
+        cells.append(f"{r.expert_trades_per_day:.1f} / {r.dida_trades_per_day:.1f}")
+        rows.append(cells)
+    head = ["pair", "trained on", "validated on", *PAIR_POLICIES.values()]
+    head += ["(a) delay cost [95 % interval]", "p", "trades/day expert / DIDA"]
+    apart = [
+        r.symbol for _, r in d.iterrows() if r.delay_cost_ci_low > 0 or r.delay_cost_ci_high < 0
+    ]
+    held = [r.symbol for _, r in d.iterrows() if r.symbol not in apart]
+    words = (
+        f"(a) is detectable from zero on {len(apart)} of {len(d)} pairs"
+        + (f" ({', '.join(apart)})" if apart else "")
+        + (f"; no detectable difference on {', '.join(held)}" if held else "")
+    )
+    years = sorted(set(d["test_year"]))
+    seeds = int(d["seeds"].max())
+    return md_table(head, rows) + (
+        f"\n\n{', '.join(map(str, years))} test year, {delay_s:g}-s delay, {seeds} seeds per "
+        "pair; seed-mean policies in % of the invested amount, 95 % day-block bootstrap "
+        f"intervals, (a) paired on the same days. {words}. From "
+        f"`docs/results/{PAIRS}/pairs.csv` (command `{timing['command']}` at commit "
+        f"`{timing['commit'][:10]}`, {timing['figures']['wall_s'] / 60:.0f} min wall)."
+    )

@@ -106,6 +106,7 @@ BLOCKS: dict[str, Renderer] = {
     "fill_models.coefficients": blocks.fill_models_coefficients,
     "fill_models.two_days": blocks.fill_models_two_days,
     "fill_models.latency": blocks.fill_models_latency,
+    "pairs.table": blocks.pairs_table,
 }
 
 
