@@ -58,7 +58,7 @@ def test_calibrated_beats_the_line_out_of_sample(tick_data):
     bars, ticks = tick_data
     grid = tick_day_grid(bars, ticks)
     for fit_day, test_day in (DAYS, DAYS[::-1]):
-        model = calibrate(bars, ticks, 420, 1020, day=fit_day)
+        model = calibrate(bars, ticks, 420, 1020, day=fit_day, pip=1e-4)
         assert model.fitted_on == (fit_day,)
         test = session_minutes(grid, ticks, 420, 1020, test_day)
         assert len(test) == 600
@@ -235,12 +235,12 @@ def test_calibration_on_ticks_along_the_line_finds_the_line_from_30_minutes():
     """Ticks on the open-close line: the fit at knot k must be (k / 12, 0) exactly; 30
     minutes with ticks are enough, 29 are not."""
     grid, ticks = _line_grid(30)
-    model = CalibratedPriceModel.fit(grid, ticks, np.arange(30))
+    model = CalibratedPriceModel.fit(grid, ticks, np.arange(30), pip=1e-4)
     np.testing.assert_allclose(model.coef[:, 0], np.arange(KNOTS + 1) / KNOTS, atol=1e-9)
     np.testing.assert_allclose(model.coef[:, 1], 0.0, atol=1e-9)
     assert model.minutes == 30
     with pytest.raises(DataError, match="^only 29 minutes with ticks to calibrate the fill"):
-        CalibratedPriceModel.fit(grid, ticks, np.arange(29))
+        CalibratedPriceModel.fit(grid, ticks, np.arange(29), pip=1e-4)
 
 
 def test_calibrated_coefficients_between_knots_and_its_manifest():
@@ -297,4 +297,4 @@ def test_calibrate_refuses_a_session_without_bars():
     with pytest.raises(
         DataError, match="^no minute bars on the tick days to calibrate the fill model on$"
     ):
-        calibrate(bars, ticks, 600, 660)
+        calibrate(bars, ticks, 600, 660, pip=1e-4)

@@ -10,10 +10,11 @@ import sys
 from fxdelay.backtest.uncertainty import BootstrapConfig
 from fxdelay.cli.options import add_delay_option
 from fxdelay.common.errors import ConfigError
+from fxdelay.data.symbols import SYMBOLS, symbol_spec
 from fxdelay.learning.dida import BETAS, DIDAConfig
 from fxdelay.learning.fqi import FQIConfig, XGBParams
 from fxdelay.learning.imitators import imitator_help, imitator_names
-from fxdelay.market.config import STATES, MarketConfig
+from fxdelay.market.config import PAIR_DEFAULT, STATES, MarketConfig
 from fxdelay.market.label_worlds import LABEL_WORLDS, label_world_names
 from fxdelay.market.prices import PRICE_MODELS
 from fxdelay.pipeline import RunConfig
@@ -35,11 +36,28 @@ def add_store_options(p: argparse.ArgumentParser) -> None:
 def add_run_options(p: argparse.ArgumentParser) -> None:
     add_store_options(p)
     g = p.add_argument_group("market")
-    g.add_argument("--symbol", default=D.market.symbol)
     g.add_argument(
+        "--symbol",
+        default=D.market.symbol,
+        help=f"currency pair of the store (default {D.market.symbol}); the symbol table knows "
+        + ", ".join(f"{s.name} (pip {s.pip:g})" for s in SYMBOLS.values())
+        + "; features and spreads are in the pair's own pips",
+    )
+    spread = g.add_mutually_exclusive_group()
+    spread.add_argument(
         "--spread",
-        default=str(D.market.spread),
-        help="constant spread in price units (default 1e-5 = 0.1 pip), or 'data' for the store's column",
+        default=PAIR_DEFAULT,
+        metavar="PRICE",
+        help="constant spread in price units (1e-5 = 0.1 pip of EUR-USD, 0.001 = 0.1 pip of "
+        "USD-JPY), or 'data' for the store's column (default: the pair's default spread, "
+        "0.1 pip of its own pip)",
+    )
+    spread.add_argument(
+        "--spread-pips",
+        type=float,
+        default=None,
+        metavar="PIPS",
+        help="constant spread in the pair's pips (0.3 = 3e-5 on EUR-USD, 0.003 on USD-JPY)",
     )
     add_delay_option(g, "s", D.market.delay_s, "execution delay in seconds (default 10)")
     g.add_argument(
@@ -189,10 +207,16 @@ def run_config_from_args(a: argparse.Namespace) -> RunConfig:
         start, end = a.session.split("-")
     except ValueError as exc:
         raise ConfigError(f"session {a.session!r} is not HH:MM-HH:MM") from exc
-    try:
-        spread: float | str = a.spread if a.spread == "data" else float(a.spread)
-    except ValueError as exc:
-        raise ConfigError(f"spread {a.spread!r} is neither a number nor 'data'") from exc
+    spread: float | str = a.spread
+    if a.spread_pips is not None:
+        if not a.spread_pips >= 0:
+            raise ConfigError(f"--spread-pips must be a non-negative number, got {a.spread_pips}")
+        spread = symbol_spec(a.symbol).price(a.spread_pips)
+    elif a.spread not in ("data", PAIR_DEFAULT):
+        try:
+            spread = float(a.spread)
+        except ValueError as exc:
+            raise ConfigError(f"spread {a.spread!r} is neither a number nor 'data'") from exc
     market = MarketConfig(
         symbol=a.symbol,
         invested_usd=a.invested,

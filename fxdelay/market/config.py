@@ -7,8 +7,11 @@ from dataclasses import dataclass
 
 from fxdelay.common.delay import Delay
 from fxdelay.common.errors import ConfigError
+from fxdelay.data.symbols import DEFAULT_SYMBOL, SymbolSpec, symbol_spec
 
-PIP = 1e-4  # EUR-USD pip in price units
+#: ``MarketConfig.spread``'s default: the pair's own default spread (the symbol table's
+#: ``spread_pips`` in its pips), resolved to price units when the config is made
+PAIR_DEFAULT = "default"
 STATES = ("lags", "returns", "lags+returns")
 
 
@@ -27,9 +30,14 @@ def _minutes_of(hhmm: str) -> int:
 class MarketConfig:
     """How the market is replayed.
 
-    ``spread`` is the constant ask-bid spread in price units (0.1 pip = 1e-5 by
-    default, docs/design.md §6), or ``"data"`` to use the store's per-minute spread
-    column. ``delay_s`` is the execution delay in seconds: an order decided at a bar
+    ``symbol`` is a pair of the symbol table (:mod:`fxdelay.data.symbols`): its pip is
+    the unit of every feature and of the spread in pips. ``spread`` is the constant
+    ask-bid spread in price units, or ``"data"`` to use the store's per-minute spread
+    column; left at its default it is the pair's default spread (0.1 pip: 1e-5 on
+    EUR-USD, 0.001 on USD-JPY, docs/design.md §6), resolved to price units here, so the
+    config (and every cache key made from it) holds a price. A config moved to another
+    pair keeps its spread in pips with :meth:`with_symbol`; ``dataclasses.replace``
+    would keep the price. ``delay_s`` is the execution delay in seconds: an order decided at a bar
     close is filled ``delay_s`` seconds later. It is the trading side's one home of the
     delay (:attr:`delay`, :attr:`n_pending`); ``run_backtest(delay_s=...)`` and
     ``DIDARunConfig.delay_s`` replay or train on this market with another delay
@@ -46,9 +54,9 @@ class MarketConfig:
     22:00 UTC rollover); ``spread="data"`` is the honest setting there.
     """
 
-    symbol: str = "EURUSD"
+    symbol: str = DEFAULT_SYMBOL
     invested_usd: float = 100_000.0
-    spread: float | str = 1e-5
+    spread: float | str = PAIR_DEFAULT
     delay_s: float = 10.0
     session_start: str = "07:00"
     session_end: str = "17:00"
@@ -65,6 +73,10 @@ class MarketConfig:
     returns_minutes: tuple[int, ...] = (1, 2, 3, 5, 10, 20, 30, 60)
 
     def __post_init__(self) -> None:
+        spec = symbol_spec(self.symbol)  # one sentence for an unknown pair
+        object.__setattr__(self, "symbol", spec.name)
+        if self.spread == PAIR_DEFAULT:
+            object.__setattr__(self, "spread", spec.default_spread)
         if isinstance(self.spread, str):
             if self.spread != "data":
                 raise ConfigError(f"spread must be a price or 'data', got {self.spread!r}")
@@ -95,6 +107,26 @@ class MarketConfig:
                 f"session {self.session_start}-{self.session_end} is empty: start and end are "
                 "the same time (use 00:00-24:00 for a whole day)"
             )
+
+    @property
+    def pair(self) -> SymbolSpec:
+        """The pair's entry in the symbol table."""
+        return symbol_spec(self.symbol)
+
+    @property
+    def pip(self) -> float:
+        """One pip of the pair in price units: the unit of the state's price changes."""
+        return self.pair.pip
+
+    def with_symbol(self, symbol: str) -> MarketConfig:
+        """This market on another pair, its constant spread kept in pips (0.1 pip on
+        EUR-USD is 0.1 pip on USD-JPY); ``"data"`` stays the store's column."""
+        from dataclasses import replace
+
+        spread: float | str = self.spread
+        if not isinstance(spread, str):
+            spread = symbol_spec(symbol).price(self.pair.pips(spread))
+        return replace(self, symbol=symbol, spread=spread)
 
     @property
     def session_start_min(self) -> int:

@@ -16,7 +16,7 @@ import numpy as np
 import pandas as pd
 
 from fxdelay.common.errors import ConfigError, DataError
-from fxdelay.market.config import PIP, MarketConfig
+from fxdelay.market.config import MarketConfig
 from fxdelay.market.grid import MinuteGrid, grid_from_bars
 from fxdelay.market.prices import (
     FinePriceModel,
@@ -117,7 +117,7 @@ class Market:
         diff = np.empty_like(series)
         diff[0] = 0.0
         np.subtract(series[1:], series[:-1], out=diff[1:])
-        diff /= PIP
+        diff /= cfg.pip  # in the pair's own pips (the symbol table)
         end = self.decision_idx[:, :-1]  # the window ends at the decision minute
         if (end - cfg.lookback + 1).min() < 0:
             raise DataError("the minute grid starts too late for the state window")
@@ -135,7 +135,7 @@ class Market:
 
     def agent_features(self) -> np.ndarray:
         """``(D, N, F)`` what the delayed agent knows at the bar close ``D_j``: the state
-        of ``config.state`` (the last K one-minute bid changes in pips, oldest first,
+        of ``config.state`` (the last K one-minute bid changes in the pair's pips, oldest first,
         and/or the bid change over each of ``returns_minutes``) and the hour of day."""
         return self._window_features(0.0)
 
@@ -280,7 +280,7 @@ def _price_model(
         first = pd.Timestamp(int(ticks.times_ns[0]), tz="UTC").floor("D")
         last = pd.Timestamp(int(ticks.times_ns[-1]), tz="UTC").floor("D") + day
         bars = load_bars(config.symbol, start=first, end=last, data_dir=data_dir)
-    model = calibrate(bars, ticks, config.session_start_min, config.session_end_min)
+    model = calibrate(bars, ticks, config.session_start_min, config.session_end_min, pip=config.pip)
     return make_price_model(config.price_model, calibration=model)
 
 

@@ -46,7 +46,6 @@ from typing import TYPE_CHECKING, Any, Literal, Protocol
 import numpy as np
 
 from fxdelay.common.errors import ConfigError, DataError
-from fxdelay.market.config import PIP
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -237,11 +236,15 @@ class CalibratedPriceModel(BarPriceModel):
         ticks: Ticks,
         minutes: np.ndarray,
         label: tuple[str, ...] = (),
+        *,
+        pip: float,
     ) -> CalibratedPriceModel:
-        """Fit on grid ``minutes`` (real bars) against the tick bid at each knot."""
+        """Fit on grid ``minutes`` (real bars) against the tick bid at each knot, in the
+        pair's ``pip`` (the coefficients are ratios of price moves, so the unit changes
+        only the conditioning: moves of order one, not 1e-4 or 1e-2)."""
         minutes = np.asarray(minutes)[grid.real[np.asarray(minutes)]]
         o, h, lo, c = grid.open[minutes], grid.high[minutes], grid.low[minutes], grid.close[minutes]
-        x = _features(o, h, lo, c) / PIP
+        x = _features(o, h, lo, c) / pip
         coef = np.zeros((KNOTS + 1, 2))
         coef[KNOTS] = (1.0, 0.0)
         for k in range(1, KNOTS):
@@ -251,7 +254,7 @@ class CalibratedPriceModel(BarPriceModel):
                     f"only {int(ok.sum())} minutes with ticks to calibrate the fill model on; "
                     "import more Dukascopy ticks (`fxdelay data import` or `data download`)"
                 )
-            coef[k] = np.linalg.lstsq(x[ok], (y[ok] - o[ok]) / PIP, rcond=None)[0]
+            coef[k] = np.linalg.lstsq(x[ok], (y[ok] - o[ok]) / pip, rcond=None)[0]
         return cls(coef=coef, fitted_on=label, minutes=int(len(minutes)))
 
     def coef_at(self, frac: float) -> np.ndarray:
@@ -510,9 +513,16 @@ def session_minutes(
 
 
 def calibrate(
-    bars: pd.DataFrame, ticks: Ticks, start_min: int, end_min: int, day: str | None = None
+    bars: pd.DataFrame,
+    ticks: Ticks,
+    start_min: int,
+    end_min: int,
+    day: str | None = None,
+    *,
+    pip: float,
 ) -> CalibratedPriceModel:
-    """Fit the calibrated model on the session minutes of the tick days (or one day)."""
+    """Fit the calibrated model on the session minutes of the tick days (or one day),
+    price moves counted in ``pip`` (the pair's, ``MarketConfig.pip``)."""
     import pandas as pd
 
     grid = tick_day_grid(bars, ticks)
@@ -520,4 +530,4 @@ def calibrate(
     if len(minutes) == 0:
         raise DataError("no minute bars on the tick days to calibrate the fill model on")
     days = sorted({f"{pd.Timestamp(int(t), tz='UTC'):%Y-%m-%d}" for t in grid.minute_ns[minutes]})
-    return CalibratedPriceModel.fit(grid, ticks, minutes, label=tuple(days))
+    return CalibratedPriceModel.fit(grid, ticks, minutes, label=tuple(days), pip=pip)

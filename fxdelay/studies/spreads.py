@@ -24,7 +24,6 @@ from fxdelay.backtest.compare import YearComparison, compare_year
 from fxdelay.backtest.engine import run_backtest
 from fxdelay.common.errors import ConfigError
 from fxdelay.common.progress import Progress
-from fxdelay.market.config import PIP
 from fxdelay.market.market import build_market
 from fxdelay.pipeline import Pipeline, RunConfig, Stage
 from fxdelay.studies.section import DataFile, Section
@@ -102,7 +101,7 @@ def spread_sensitivity(
     grid = sorted(set(spreads))
     bar = Progress(len(grid), f"spread table ({mode})", cache.say)
     for pips in grid:
-        price = spread_price(pips)
+        price = config.market.pair.price(pips)
         if base is not None and base.config.market.spread == price:
             comp = base.comparison
         elif not retrain:
@@ -127,15 +126,10 @@ def spread_sensitivity(
     return SpreadTable(pd.DataFrame(rows))
 
 
-def spread_price(pips: float) -> float:
-    """A spread in pips as the price units a market configuration holds."""
-    return round(float(pips) * PIP, 12)
-
-
 def spread_config(config: RunConfig, pips: float) -> RunConfig:
-    """The configuration a retrained spread runs: ``config`` at that constant spread,
-    without the decomposition's 0-s imitator."""
-    market = dataclasses.replace(config.market, spread=spread_price(pips))
+    """The configuration a retrained spread runs: ``config`` at that constant spread (in
+    the pair's pips, the symbol table's), without the decomposition's 0-s imitator."""
+    market = dataclasses.replace(config.market, spread=config.market.pair.price(pips))
     return dataclasses.replace(config, market=market, decompose=False)
 
 
@@ -145,7 +139,7 @@ def spread_stages(cache: Pipeline, request: YearRequest) -> list[Stage]:
         return []
     out = []
     for pips in sorted(set(request.spreads)):
-        if spread_price(pips) == cache.config.market.spread:
+        if cache.config.market.pair.price(pips) == cache.config.market.spread:
             continue  # the year's own stages
         cfg = spread_config(cache.config, pips)
         out += [Stage(cfg, s) for s in cfg.seeds]

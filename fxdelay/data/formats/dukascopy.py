@@ -32,6 +32,7 @@ import pandas as pd
 
 from fxdelay.common.errors import DataError
 from fxdelay.data.formats.text import ParsedFile, Skipped
+from fxdelay.data.symbols import symbol_spec
 
 TICK_DTYPE = np.dtype([("ms", ">u4"), ("ask", ">u4"), ("bid", ">u4"), ("av", ">f4"), ("bv", ">f4")])
 CANDLE_DTYPE = np.dtype(
@@ -61,8 +62,9 @@ class TickFile:
 
 
 def point(symbol: str) -> float:
-    """Dukascopy's price unit: 1e-3 for yen pairs, 1e-5 otherwise."""
-    return 1e-3 if "JPY" in symbol.upper() else 1e-5
+    """Dukascopy's price unit: the pair's quote precision in the symbol table (1e-3 for
+    USD-JPY, 1e-5 for the other majors)."""
+    return symbol_spec(symbol).point
 
 
 def _layout(path: Path, n_date_parts: int) -> tuple[str, list[int]]:

@@ -1,0 +1,272 @@
+"""The symbol table (fxdelay.data.symbols): each pair's pip, quote precision, default
+spread and plausible range, and what uses them: features and spreads in the pair's own
+pips, EUR-USD exactly as before, an unknown pair refused in one sentence."""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from market_helpers import bars_frame
+
+from fxdelay.cli.main import main
+from fxdelay.common.errors import ConfigError
+from fxdelay.data.symbols import (
+    SYMBOLS,
+    SymbolSpec,
+    register_symbol,
+    symbol_spec,
+    unregister_symbol,
+)
+from fxdelay.market import MarketConfig, build_market
+from fxdelay.pipeline import RunConfig
+
+# --------------------------------------------------------------------------- the table
+
+
+@pytest.mark.parametrize(
+    "symbol, pip, decimals, spread",
+    [
+        ("EURUSD", 1e-4, 5, 1e-5),
+        ("GBPUSD", 1e-4, 5, 1e-5),
+        ("AUDUSD", 1e-4, 5, 1e-5),
+        ("USDCHF", 1e-4, 5, 1e-5),
+        ("USDCAD", 1e-4, 5, 1e-5),
+        ("USDJPY", 1e-2, 3, 1e-3),
+    ],
+)
+def test_each_pair_has_its_pip_precision_and_default_spread(symbol, pip, decimals, spread):
+    spec = symbol_spec(symbol)
+    assert (spec.pip, spec.decimals, spec.point) == (pip, decimals, 10.0**-decimals)
+    cfg = MarketConfig(symbol=symbol)
+    assert cfg.pip == pip and cfg.spread == spread  # 0.1 pip of its own pip, in price units
+    assert spec.spread_pips == 0.1 and spec.price(0.1) == spread
+
+
+@pytest.mark.parametrize(
+    "symbol, inside, outside",
+    [
+        ("EURUSD", 1.1, 109.6),  # the 2019 levels of EUR-USD and of USD-JPY
+        ("USDJPY", 109.6, 1.1),
+        ("GBPUSD", 1.27, 109.6),
+        ("AUDUSD", 0.70, 1.27),
+        ("USDCHF", 0.99, 109.6),
+        ("USDCAD", 1.33, 109.6),
+    ],
+)
+def test_plausible_ranges_hold_the_pair_and_refuse_another(symbol, inside, outside):
+    spec = symbol_spec(symbol)
+    assert not spec.outside(inside, inside)
+    assert spec.outside(outside, outside)
+
+
+@pytest.mark.parametrize("name", ["eurusd", "EUR/USD", "eur-usd"])
+def test_a_symbol_reads_the_way_traders_write_it(name):
+    assert symbol_spec(name).name == "EURUSD"
+    assert MarketConfig(symbol=name).symbol == "EURUSD"
+
+
+@pytest.mark.parametrize("build", [symbol_spec, lambda s: MarketConfig(symbol=s)])
+def test_unknown_symbol_is_one_sentence(build):
+    with pytest.raises(
+        ConfigError, match=r"^unknown symbol 'EURXYZ': the symbol table knows EURUSD, "
+    ) as e:
+        build("EURXYZ")
+    assert "\n" not in str(e.value)
+
+
+def test_unknown_symbol_on_the_command_line_exits_2(tmp_path, capsys):
+    argv = ["backtest", "--year", "2019", "--symbol", "NZDUSD", "--reports-dir", str(tmp_path)]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "unknown symbol 'NZDUSD'" in err
+    assert not any(tmp_path.iterdir())  # nothing written
+
+
+def test_register_and_unregister_a_pair():
+    spec = SymbolSpec("NZDUSD", 1e-4, 5, 0.2, (0.35, 1.0), "NZD-USD")
+    register_symbol(spec)
+    try:
+        assert MarketConfig(symbol="NZDUSD").spread == 2e-5
+        with pytest.raises(ConfigError, match="^symbol 'NZDUSD' is already registered$"):
+            register_symbol(spec)
+    finally:
+        unregister_symbol("NZDUSD")
+    assert "NZDUSD" not in SYMBOLS
+    with pytest.raises(ConfigError, match="is the default and cannot be removed"):
+        unregister_symbol("EURUSD")
+
+
+@pytest.mark.parametrize(
+    "kw, message",
+    [
+        ({"pip": 0.0}, "a pip must be a positive price"),
+        ({"price_range": (2.0, 1.0)}, "the plausible range needs 0 < low < high"),
+        ({"spread_pips": -1.0}, "the default spread must be >= 0 pips"),
+        ({"name": "eur usd"}, "must be upper-case letters and digits"),
+    ],
+)
+def test_bad_symbol_specs_are_refused(kw, message):
+    args = {"name": "XXXYYY", "pip": 1e-4, "decimals": 5, "spread_pips": 0.1}
+    with pytest.raises(ConfigError, match=message):
+        SymbolSpec(**{**args, "price_range": (0.5, 2.0), **kw})
+
+
+# --------------------------------------------------------------------------- spreads
+
+
+def test_a_spread_moved_to_another_pair_keeps_its_pips():
+    eur = MarketConfig(spread=3e-5)  # 0.3 pip
+    jpy = eur.with_symbol("USDJPY")
+    assert (jpy.symbol, jpy.spread) == ("USDJPY", 0.003)
+    assert jpy.with_symbol("EURUSD") == eur
+    assert MarketConfig(spread="data").with_symbol("USDJPY").spread == "data"
+
+
+@pytest.mark.parametrize(
+    "extra, symbol, spread",
+    [
+        ([], "EURUSD", 1e-5),
+        ([], "USDJPY", 1e-3),
+        (["--spread", "0.001"], "USDJPY", 1e-3),  # price units, as before
+        (["--spread", "2e-5"], "EURUSD", 2e-5),
+        (["--spread-pips", "0.3"], "EURUSD", 3e-5),
+        (["--spread-pips", "0.3"], "USDJPY", 3e-3),
+        (["--spread", "data"], "USDJPY", "data"),
+    ],
+)
+def test_spread_options_per_pair(extra, symbol, spread):
+    import argparse
+
+    from fxdelay.cli.common import add_run_options, run_config_from_args
+
+    p = argparse.ArgumentParser()
+    add_run_options(p)
+    cfg = run_config_from_args(p.parse_args(["--symbol", symbol, *extra]))
+    assert cfg.market.spread == spread
+
+
+def test_spread_and_spread_pips_are_exclusive(capsys):
+    import argparse
+
+    from fxdelay.cli.common import add_run_options
+
+    p = argparse.ArgumentParser()
+    add_run_options(p)
+    with pytest.raises(SystemExit) as e:
+        p.parse_args(["--spread", "1e-5", "--spread-pips", "0.1"])
+    assert e.value.code == 2 and "not allowed with argument" in capsys.readouterr().err
+
+
+def test_the_spread_table_counts_in_the_pairs_pips():
+    from fxdelay.studies.spreads import spread_config
+
+    jpy = RunConfig(market=MarketConfig(symbol="USDJPY"))
+    assert spread_config(jpy, 0.3).market.spread == 0.003
+    assert spread_config(RunConfig(), 0.3).market.spread == 3e-5
+
+
+# --------------------------------------------------------------------------- features
+
+# USD-JPY closes from 06:55, three decimals (one pip = 0.01); each bar opens at the
+# previous close. The one-minute changes of the known price (the last close), in pips:
+# 06:56 +1.2, 06:57 -2.1, 06:58 +6.4, 06:59 -0.5, 07:00 +3.1, 07:01 -4.1.
+JPY_CLOSES = [109.650, 109.662, 109.641, 109.705, 109.700, 109.731, 109.690, 109.690]
+
+
+def _jpy_market(**kw):
+    closes = np.array(JPY_CLOSES + [109.690] * 6)
+    opens = np.concatenate([[109.650], closes[:-1]])
+    cfg = MarketConfig(
+        symbol="USDJPY",
+        session_start="07:00",
+        session_end="07:03",
+        window=3,
+        state="lags+returns",
+        returns_minutes=(1, 3),
+        **kw,
+    )
+    return build_market(cfg, bars=bars_frame(opens, closes))
+
+
+def test_usdjpy_features_are_in_its_own_pips():
+    """Decision j at 07:00 + j knows the close of the bar that ends there (06:59 + j):
+    07:00 knows 109.700, the lags (oldest first) are 06:57 -2.1, 06:58 +6.4, 06:59 -0.5,
+    the 1-min return -0.5 and the 3-min return 109.700 - 109.662 = +3.8 pips; 07:01 knows
+    109.731: lags +6.4, -0.5, +3.1, returns +3.1 and 109.731 - 109.641 = +9.0; 07:02 knows
+    109.690: lags -0.5, +3.1, -4.1, returns -4.1 and 109.690 - 109.705 = -1.5. In EUR-USD
+    pips (1e-4) every one of these would be 100 times larger."""
+    m = _jpy_market()
+    assert m.feature_names() == ["dp_3", "dp_2", "dp_1", "ret_1m", "ret_3m", "hour"]
+    want = [
+        [-2.1, 6.4, -0.5, -0.5, 3.8, 7.0],
+        [6.4, -0.5, 3.1, 3.1, 9.0, 7 + 1 / 60],
+        [-0.5, 3.1, -4.1, -4.1, -1.5, 7 + 2 / 60],
+    ]
+    np.testing.assert_allclose(m.agent_features()[0], want, atol=1e-4)
+
+
+def test_usdjpy_costs_are_its_default_spread():
+    """The default spread is 0.1 USD-JPY pip = 0.001 yen: the half-spread cost of a unit
+    of position at 109.7 is 0.0005 / mid."""
+    m = _jpy_market()
+    np.testing.assert_array_equal(m.fill_spread(), np.full((1, 4), 0.001))
+    _, cost = m.returns_and_costs(0.0)
+    np.testing.assert_allclose(cost, 0.0005 / m.fill_mid(0.0), rtol=1e-12)
+
+
+# --------------------------------------------------------------------------- EUR-USD unchanged
+
+
+def _digest(*arrays: np.ndarray) -> str:
+    h = hashlib.sha256()
+    for a in arrays:
+        h.update(np.ascontiguousarray(a).tobytes())
+    return h.hexdigest()[:16]
+
+
+@pytest.mark.parametrize(
+    "state, expected",
+    [("returns", "4730c9ade4e2a28c"), ("lags", "d3173c7f9b07b4d3")],
+)
+def test_eurusd_features_and_rewards_are_unchanged(eurusd_store: Path, state, expected):
+    """The agent's and the undelayed features, the returns and the costs of January 2019
+    (22 sessions) hash as they did before the symbol table (computed on main at
+    87bb80a): EUR-USD's pip and default spread are the old constants, to the byte."""
+    from fxdelay.data import load_bars
+
+    jan = load_bars(
+        "EURUSD",
+        start=pd.Timestamp("2019-01-01", tz="UTC"),
+        end=pd.Timestamp("2019-02-01", tz="UTC"),
+        data_dir=eurusd_store,
+    )
+    m = build_market(MarketConfig(state=state), bars=jan)
+    assert m.n_days == 22
+    arrays = (m.agent_features(), m.undelayed_features(), *m.returns_and_costs())
+    assert _digest(*arrays, *m.returns_and_costs(0.0)) == expected
+
+
+def test_eurusd_calibrated_fill_model_is_unchanged(tick_store: Path):
+    """The calibrated model's coefficients (fitted in the pair's pips) on the two tick
+    days, as before the symbol table (main at 87bb80a)."""
+    m = build_market(MarketConfig(price_model="calibrated"), 2019, data_dir=tick_store)
+    assert _digest(m.price_model.coef) == "5e8e62ea422599c0"
+
+
+def test_eurusd_stage_folders_are_unchanged():
+    """The product's and the paper's EUR-USD stage folders (the cache keys) are the ones
+    they were before the symbol table: the resolved default spread is the old 1e-5."""
+    from fxdelay.learning.delayed_fqi import delayed_fqi_config
+
+    r = RunConfig()
+    assert r.expert.folder_name() == "expert-d3adb04dbd14"
+    assert r.dida_run(0).folder(Path("R")).parent.name == "dida-0120653aff66"
+    assert r.dida_run(0, 0.0).folder(Path("R")).parent.name == "dida-3b4f856689b9"
+    assert delayed_fqi_config(r.expert, 10.0).folder_name() == "delayed-fqi-e0c858eee3ef"
+    assert RunConfig.paper().expert.folder_name() == "expert-0f3e057277a3"
+    jpy = RunConfig(market=MarketConfig(symbol="USDJPY"))
+    assert jpy.expert.folder_name() != r.expert.folder_name()
