@@ -54,6 +54,8 @@ def test_table_has_each_pair_on_its_own_years(pairs_run: Path) -> None:
     # EUR-USD has the default 2016-2017; USD-JPY's files start in 2017
     assert list(table["train_years"]) == ["2016 2017", "2017"]
     assert set(table["validation_year"]) == {2018} and set(table["test_year"]) == {2019}
+    # the default 0.1 pip in each pair's own pips (symbol table): 0.001 yen on USD-JPY
+    assert list(table["spread"]) == pytest.approx([1e-5, 1e-3])
     for kind in ("expert", "naive", "dida", "dfqi"):
         for col in ("return_pct", "ci_low", "ci_high", "trades_per_day"):
             assert table[f"{kind}_{col}"].notna().all(), (kind, col)
@@ -116,7 +118,7 @@ def test_explicit_train_applies_to_every_pair() -> None:
 @pytest.mark.parametrize(
     ("symbols", "extra", "words"),
     [
-        (["EURUSD", "XXXYYY"], [], "'XXXYYY' is not a currency pair"),
+        (["EURUSD", "XXXYYY"], [], "unknown symbol 'XXXYYY'"),
         (["EURUSD", "GBPUSD"], [], "the store holds no GBPUSD bars"),
         (["USDJPY", "EURUSD"], ["--train", "2016"], "USDJPY has no bars for the training year"),
         (["EURUSD"], ["--delays", "0", "10"], "--delays is for one pair's report"),

@@ -31,8 +31,8 @@ from fxdelay.backtest.compare import YearComparison
 from fxdelay.backtest.uncertainty import Interval
 from fxdelay.common.errors import ConfigError
 from fxdelay.data import available_years
-from fxdelay.data.layout import normalize_symbol, years_text
-from fxdelay.data.symbols import symbol_in_name
+from fxdelay.data.layout import years_text
+from fxdelay.data.symbols import symbol_spec
 from fxdelay.pipeline import Pipeline, RunConfig, Stage
 from fxdelay.runners import Runner
 from fxdelay.studies.section import DataFile, IntervalsFigure, Section
@@ -75,14 +75,8 @@ class PairsRequest:
 
 
 def _pair(symbol: str) -> str:
-    """``symbol`` spelled as the store spells it, or one sentence when it is no pair."""
-    s = normalize_symbol(symbol)
-    if symbol_in_name(s) != s:
-        raise ConfigError(
-            f"{symbol!r} is not a currency pair fxdelay knows (six letters of two ISO "
-            "currencies, e.g. EURUSD or USDJPY)"
-        )
-    return s
+    """``symbol`` as the symbol table names it, or its one sentence for an unknown pair."""
+    return symbol_spec(symbol).name
 
 
 def pair_config(
@@ -117,7 +111,7 @@ def pair_config(
                 f"{symbol} has none of the training years {years_text(list(base.train_years))} "
                 f"(the store holds {have}); pass --train"
             )
-    market = dataclasses.replace(base.market, symbol=symbol)
+    market = base.market.with_symbol(symbol)  # its spread kept in pips
     return dataclasses.replace(base, market=market, train_years=years)
 
 
