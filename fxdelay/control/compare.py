@@ -49,8 +49,9 @@ COMPARISON: dict[str, dict[str, tuple[str, str]]] = {
     "HalfCheetah-v5-d5": {
         "DIDA": ("halfcheetah-dida", "dida"),
         "A-SAC": ("asac-HalfCheetah-v5-50000", "a-sac"),
-        "A-TRPO": ("trpo-HalfCheetah-v5-100000", "a-trpo"),
-        "M-TRPO": ("trpo-HalfCheetah-v5-100000", "m-trpo"),
+        # the 200k runs repeat the 100k folder's curves exactly up to 100k (same seeds)
+        "A-TRPO": ("trpo-HalfCheetah-v5-200000", "a-trpo"),
+        "M-TRPO": ("trpo-HalfCheetah-v5-200000", "m-trpo"),
     },
     "Walker2d-v5-d5": {
         "DIDA": ("walker2d-dida", "dida"),
