@@ -5,6 +5,7 @@ pips, EUR-USD exactly as before, an unknown pair refused in one sentence."""
 from __future__ import annotations
 
 import hashlib
+import re
 from pathlib import Path
 
 import numpy as np
@@ -270,3 +271,196 @@ def test_eurusd_stage_folders_are_unchanged():
     assert RunConfig.paper().expert.folder_name() == "expert-0f3e057277a3"
     jpy = RunConfig(market=MarketConfig(symbol="USDJPY"))
     assert jpy.expert.folder_name() != r.expert.folder_name()
+
+
+# --------------------------------------------------------------------------- the importer
+
+EUR_ROWS = "20190102 100000;1.146000;1.146200;1.145900;1.146100;0\n20190102 100100;1.146100;1.146300;1.146000;1.146200;0\n"
+JPY_LATER = "20190102 110000;108.646;108.662;108.590;108.610;0\n"
+JPY_ROWS = "20190102 100000;108.646;108.662;108.590;108.610;0\n20190102 100100;108.610;108.630;108.600;108.620;0\n"
+
+
+def _snapshot(store: Path) -> dict[str, bytes]:
+    """Every file of a store (the journal's lock file aside) and its bytes."""
+    return {
+        str(p.relative_to(store)): p.read_bytes()
+        for p in sorted(store.rglob("*"))
+        if p.is_file() and p.name != ".lock"
+    }
+
+
+@pytest.fixture
+def eur_store(tmp_path: Path) -> Path:
+    """A store holding two EUR-USD bars, to show that a refused import leaves it as it was."""
+    from fxdelay.data import import_files
+
+    good = tmp_path / "eur.csv"
+    good.write_text(EUR_ROWS)
+    import_files([good], data_dir=tmp_path / "store")
+    return tmp_path / "store"
+
+
+def test_import_by_name_puts_each_file_in_its_pair(fx_majors_raw: Path, tmp_path, capsys):
+    """One command, no --symbol, both HistData naming patterns: USD-JPY's 2019 zip
+    (``..._M12019.zip``) and GBP-USD's 2017 zip (``..._M1_2017.zip``) go into their own
+    symbols, every minute of each (SOURCES.md's counts), EURUSD untouched."""
+    from conftest import fx_major_files
+
+    from fxdelay.data import available_years, load_bars
+
+    jpy = fx_major_files(fx_majors_raw, "USDJPY")[2019]
+    gbp = fx_major_files(fx_majors_raw, "GBPUSD")[2017]
+    store = tmp_path / "store"
+    assert main(["data", "import", str(jpy), str(gbp), "--data-dir", str(store), "--quiet"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert [re.search(r"/ \((\w+)\): ", line)[1] for line in out] == ["GBPUSD", "USDJPY"]
+    assert available_years("USDJPY", data_dir=store) == [2019]
+    assert available_years("GBPUSD", data_dir=store) == [2017]
+    assert available_years("EURUSD", data_dir=store) == []
+    bars = {s: load_bars(s, data_dir=store) for s in ("USDJPY", "GBPUSD")}
+    # SOURCES.md's rows; USD-JPY 2019's hold 60 identical repeats, kept once
+    assert (len(bars["USDJPY"]), len(bars["GBPUSD"])) == (372_585 - 60, 371_204)
+    assert bars["USDJPY"]["close"].between(100, 120).all()  # yen prices in the yen pair
+    assert bars["GBPUSD"]["close"].between(1.1, 1.5).all()
+    assert bars["USDJPY"].index[0] == pd.Timestamp("2019-01-01 22:00", tz="UTC")  # EST + 5 h
+
+
+def _jpy_csv(fx_majors_raw: Path, folder: Path, name: str, rows: int = 2000) -> Path:
+    """The first ``rows`` minutes of the real USD-JPY 2019 file, under a name that says
+    no pair (so only its prices can tell)."""
+    import zipfile
+
+    from conftest import fx_major_files
+
+    with zipfile.ZipFile(fx_major_files(fx_majors_raw, "USDJPY")[2019]) as z:
+        text = z.read("DAT_ASCII_USDJPY_M1_2019.csv").decode()
+    path = folder / name
+    path.write_text("".join(text.splitlines(keepends=True)[:rows]))
+    return path
+
+
+@pytest.mark.parametrize("symbol", [["--symbol", "EURUSD"], []])
+def test_usdjpy_file_forced_into_eurusd_is_refused(
+    fx_majors_raw, eur_store, tmp_path, capsys, symbol
+):
+    """Real USD-JPY bars (108-110) in a file whose name says no pair, imported as EURUSD
+    (explicitly, or by default): one sentence naming the file and EUR-USD's range, exit
+    2, the store byte for byte as it was."""
+    before = _snapshot(eur_store)
+    path = _jpy_csv(fx_majors_raw, tmp_path, "bars_2019.csv")
+    assert main(["data", "import", str(path), "--data-dir", str(eur_store), *symbol]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1
+    assert f"{path}: its prices run from " in err
+    assert "outside EURUSD's plausible range 0.75-1.7 (the symbol table)" in err
+    assert "nothing was imported" in err
+    assert _snapshot(eur_store) == before
+
+
+def test_the_same_file_imports_as_usdjpy(fx_majors_raw, tmp_path):
+    from fxdelay.data import import_files
+
+    path = _jpy_csv(fx_majors_raw, tmp_path, "bars_2019.csv")
+    r = import_files([path], symbol="usdjpy", data_dir=tmp_path / "store")
+    assert r.symbol == "USDJPY" and r.total == {2019: 2000}
+
+
+def test_a_file_named_for_another_pair_is_refused_under_an_explicit_symbol(
+    fx_majors_raw, eur_store, capsys
+):
+    from conftest import fx_major_files
+
+    before = _snapshot(eur_store)
+    jpy = fx_major_files(fx_majors_raw, "USDJPY")[2018]
+    assert (
+        main(["data", "import", str(jpy), "--symbol", "EURUSD", "--data-dir", str(eur_store)]) == 2
+    )
+    err = capsys.readouterr().err
+    assert "the file says USDJPY but the import is for EURUSD; pass --symbol USDJPY" in err
+    assert err.count("\n") == 1 and _snapshot(eur_store) == before
+
+
+def _zip(path: Path, member: str, text: str) -> Path:
+    import zipfile
+
+    with zipfile.ZipFile(path, "w") as z:
+        z.writestr(member, text)
+    return path
+
+
+@pytest.mark.parametrize(
+    "make, message",
+    [
+        (  # a zip named for one pair holding another's file
+            lambda d: _zip(
+                d / "HISTDATA_COM_ASCII_GBPUSD_M12019.zip", "DAT_ASCII_EURUSD_M1_2019.csv", EUR_ROWS
+            ),
+            "its names say both EURUSD and GBPUSD",
+        ),
+        (  # one file whose rows are two pairs' prices
+            lambda d: _write(
+                d / "DAT_ASCII_EURUSD_M1_2019.csv",
+                EUR_ROWS + JPY_LATER,
+            ),
+            "outside EURUSD's plausible range",
+        ),
+        (  # a zip holding two pairs' files
+            lambda d: _zip2(d / "pairs.zip"),
+            "expected exactly one .csv inside the zip, found 2",
+        ),
+        (  # a pair the table does not know
+            lambda d: _write(d / "DAT_ASCII_EURGBP_M1_2019.csv", EUR_ROWS),
+            "its name says EURGBP, a pair the symbol table does not know",
+        ),
+    ],
+)
+def test_mixed_or_unknown_pairs_refuse_the_whole_import(make, message, eur_store, tmp_path, capsys):
+    """Beside a good USD-JPY file: the import by name refuses in one sentence and writes
+    nothing for any pair."""
+    from fxdelay.data import available_years
+
+    good = _write(tmp_path / "DAT_ASCII_USDJPY_M1_201901.csv", JPY_ROWS)
+    before = _snapshot(eur_store)
+    bad = make(tmp_path)
+    assert main(["data", "import", str(good), str(bad), "--data-dir", str(eur_store)]) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1 and str(bad) in err
+    assert _snapshot(eur_store) == before
+    assert available_years("USDJPY", data_dir=eur_store) == []
+
+
+def _write(path: Path, text: str) -> Path:
+    path.write_text(text)
+    return path
+
+
+def _zip2(path: Path) -> Path:
+    import zipfile
+
+    with zipfile.ZipFile(path, "w") as z:
+        z.writestr("DAT_ASCII_EURUSD_M1_2019.csv", EUR_ROWS)
+        z.writestr("DAT_ASCII_USDJPY_M1_2019.csv", JPY_ROWS)
+    return path
+
+
+def test_ticks_outside_their_pairs_range_are_refused(eurusd_ticks, tmp_path):
+    """Real Dukascopy EUR-USD ticks (about 1.14) in the folder of a pair registered for
+    the test, EUR-SEK (about 10): decoded with its point they lie far outside its range,
+    and nothing is written. (Into USD-JPY they would read 114, Dukascopy's point
+    scaling them with the pair, which is why the test needs a pair priced otherwise.)"""
+    import shutil
+
+    from fxdelay.common.errors import DataError
+    from fxdelay.data import import_by_name
+
+    shutil.copytree(eurusd_ticks / "EURUSD", tmp_path / "raw" / "EURSEK")
+    register_symbol(SymbolSpec("EURSEK", 1e-4, 5, 0.1, (8.0, 12.5), "EUR-SEK"))
+    try:
+        with pytest.raises(
+            DataError, match=r"outside EURSEK's plausible range 8-12.5 \(the symbol table\)"
+        ):
+            import_by_name([tmp_path / "raw"], data_dir=tmp_path / "store")
+    finally:
+        unregister_symbol("EURSEK")
+    assert not (tmp_path / "store" / "ticks").exists()
+    assert not (tmp_path / "store" / "bars").exists()

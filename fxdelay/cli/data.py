@@ -5,10 +5,12 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from typing import Any
 
 from fxdelay.common.errors import DataError
 from fxdelay.common.manifest import to_jsonable
 from fxdelay.data.formats import FORMATS
+from fxdelay.data.symbols import DEFAULT_SYMBOL, symbol_names
 
 DATA_HELP = """\
 The market-data store: one-minute EUR-USD (and other pairs') bid bars in UTC, kept as
@@ -22,11 +24,20 @@ DATA_DIR is --data-dir, else $FXDELAY_DATA, else ./data.
   download  fetch HistData.com yearly zips or Dukascopy hour tick files and import them
 
 Example: fxdelay data import raw/prepared raw/HISTDATA_COM_ASCII_EURUSD_M12019.zip
-         fxdelay data info"""
+         fxdelay data import ../shared/data/fx-majors/raw     # each file into its own pair
+         fxdelay data info --symbol USDJPY"""
 
 IMPORT_HELP = """\
 Validate minute-bar files and merge them into the store, all or nothing: if any file
 fails, the store is left exactly as it was.
+
+Each file goes into the pair its name says (HistData's HISTDATA_COM_ASCII_USDJPY_M1_2017.zip
+and HISTDATA_COM_ASCII_USDJPY_M12018.zip, DAT_ASCII_GBPUSD_M1_2019.csv, Dukascopy's
+SYMBOL/ folder), several pairs in one command; a name that says no pair goes into
+EURUSD. With --symbol every file goes into that pair, and a file whose name says
+another is refused. A file whose names say two pairs is refused, and so is one whose
+prices leave its pair's plausible range (the symbol table's: USD-JPY bars near 110
+forced into EURUSD, 0.75-1.7, are the wrong pair).
 
 PATH may be files or folders (searched recursively for .csv, .txt, .gz, .zip, .tsv, .bi5).
 Formats recognised by extension or content (--format auto, the default):
@@ -90,14 +101,29 @@ examples:
   fxdelay data download --source dukascopy --symbol EURUSD --start 2019-02-04 --end 2019-02-06"""
 
 
-def _add_common(p: argparse.ArgumentParser) -> None:
+def _add_common(p: argparse.ArgumentParser, by_name: bool = False) -> None:
     p.add_argument(
         "--data-dir",
         metavar="DIR",
         default=None,
         help="the store's folder (default: $FXDELAY_DATA, else ./data)",
     )
-    p.add_argument("--symbol", default="EURUSD", help="currency pair (default: EURUSD)")
+    known = ", ".join(symbol_names())
+    if by_name:
+        p.add_argument(
+            "--symbol",
+            default=None,
+            help="currency pair of every file; a file whose name says another pair is "
+            "refused (default: each file's pair from its name, HISTDATA_COM_ASCII_USDJPY_"
+            f"M12019.zip -> USDJPY, and {DEFAULT_SYMBOL} for a name that says none; the "
+            f"symbol table knows {known})",
+        )
+    else:
+        p.add_argument(
+            "--symbol",
+            default=DEFAULT_SYMBOL,
+            help=f"currency pair (default: {DEFAULT_SYMBOL}; the symbol table knows {known})",
+        )
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -118,7 +144,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     imp.add_argument("paths", nargs="+", metavar="PATH", help="files or folders to import")
-    _add_common(imp)
+    _add_common(imp, by_name=True)
     imp.add_argument(
         "--format",
         default="auto",
@@ -223,7 +249,7 @@ def _progress_enabled(args: argparse.Namespace) -> bool:
 
 
 def _cmd_import(args: argparse.Namespace) -> int:
-    from fxdelay.data import CsvOptions, import_files
+    from fxdelay.data import CsvOptions, import_by_name, import_files
 
     columns = {}
     for item in args.column:
@@ -238,22 +264,23 @@ def _cmd_import(args: argparse.Namespace) -> int:
         time_format=args.time_format,
         spread_scale=args.spread_scale,
     )
+    kw: dict[str, Any] = {
+        "data_dir": args.data_dir,
+        "drop_bad_rows": args.drop_bad_rows,
+        "format": args.format,
+        "csv_options": opts,
+        "progress": _progress_enabled(args),
+    }
     try:
-        report = import_files(
-            args.paths,
-            symbol=args.symbol,
-            data_dir=args.data_dir,
-            drop_bad_rows=args.drop_bad_rows,
-            format=args.format,
-            csv_options=opts,
-            progress=_progress_enabled(args),
-        )
+        if args.symbol is None:
+            reports = import_by_name(args.paths, **kw)
+        else:
+            reports = [import_files(args.paths, symbol=args.symbol, **kw)]
     except DataError as exc:
         raise DataError(f"{exc} (nothing was imported; the store is unchanged)") from exc
-    text = report.summary()
-    if args.quiet:
-        text = text.splitlines()[0]
-    print(text)
+    for report in reports:
+        text = report.summary()
+        print(text.splitlines()[0] if args.quiet else text)
     return 0
 
 

@@ -13,7 +13,7 @@ from __future__ import annotations
 import os
 import shutil
 import tempfile
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -36,7 +36,13 @@ from fxdelay.data.formats import (
 from fxdelay.data.layout import normalize_symbol, partition_path, store_root
 from fxdelay.data.read import available_years, read_partition
 from fxdelay.data.stats import attach
-from fxdelay.data.symbols import symbol_in_name
+from fxdelay.data.symbols import (
+    DEFAULT_SYMBOL,
+    SYMBOLS,
+    SymbolSpec,
+    symbol_spec,
+    symbols_in_name,
+)
 from fxdelay.data.validate import check_ticks, clean_file
 
 BAR_SCHEMA = pa.schema(
@@ -434,9 +440,57 @@ def _none_readable(skipped: list[Skipped]) -> DataError:
     )
 
 
+@dataclass
+class _Group:
+    """One symbol's share of an import: its files' bars and ticks, read and checked."""
+
+    report: ImportReport
+    sources: _Sources = field(default_factory=_Sources)
+    frames: list[pd.DataFrame] = field(default_factory=list)
+    ticks: list[TickFile] = field(default_factory=list)
+
+
+def _named(path: Path, parsed: ParsedFile | TickFile) -> str | None:
+    """The pair a file's names say (the file's, a zip's member's, a Dukascopy folder's),
+    or None; a file whose names say two pairs is refused, since it cannot be told
+    which of them its bars are."""
+    said = {p for n in (path.name, parsed.source) for p in symbols_in_name(n)}
+    if isinstance(parsed, TickFile):
+        said.add(normalize_symbol(parsed.symbol))
+    if len(said) > 1:
+        a, b = sorted(said)
+        raise DataError(
+            f"{path}: its names say both {a} and {b} ({parsed.source}); a file holds one "
+            "pair, so rename it or split it"
+        )
+    return next(iter(said), None)
+
+
+def _pair(symbol: str, path: Path | None = None) -> SymbolSpec:
+    """The symbol table's entry for an import's pair; for a pair a file's name says
+    (``path``), an unknown one is a DataError naming the file."""
+    if path is None or symbol in SYMBOLS:
+        return symbol_spec(symbol)
+    raise DataError(
+        f"{path}: its name says {symbol}, a pair the symbol table does not know (it knows "
+        f"{', '.join(SYMBOLS)}); register it in fxdelay/data/symbols.py or pass --symbol"
+    )
+
+
+def _check_range(path: Path, spec: SymbolSpec, low: float, high: float) -> None:
+    """Refuse a file whose prices leave its pair's plausible range: USD-JPY bars (about
+    110) forced into EUR-USD (about 1.1) are the wrong pair, not data."""
+    if spec.outside(low, high):
+        raise DataError(
+            f"{path}: its prices run from {low:.6g} to {high:.6g}, outside {spec.name}'s "
+            f"plausible range {spec.range_text()} (the symbol table), so it is not "
+            f"{spec.name}; import it as the pair its prices belong to (--symbol)"
+        )
+
+
 def import_files(
     paths: Iterable[str | os.PathLike[str]],
-    symbol: str = "EURUSD",
+    symbol: str = DEFAULT_SYMBOL,
     data_dir: str | os.PathLike[str] | None = None,
     drop_bad_rows: bool = False,
     format: str = "auto",
@@ -450,6 +504,9 @@ def import_files(
     ``.bi5`` by extension; HistData ASCII/MT, EMM by content) or a name of
     :data:`fxdelay.data.formats.REGISTRY`; ``csv_options`` give the clock and column
     mapping of headered CSVs (and override the clock of the fixed formats).
+    Every file goes into ``symbol`` (a pair of :mod:`fxdelay.data.symbols`); a file
+    whose name says another pair is refused, as is one whose prices leave the pair's
+    plausible range. :func:`import_by_name` takes each file's pair from its name.
     Identical bars already present are skipped; a different bar for a minute already
     present (in the store or an earlier file) raises DataError naming both sources.
     With ``drop_bad_rows`` failing bar rows are dropped and listed in the report
@@ -457,33 +514,78 @@ def import_files(
     written unless every file passes; a year whose file would not change is not
     rewritten. Files given of which none holds data is an error, as is no file.
     """
-    sym = normalize_symbol(symbol)
+    sym = _pair(normalize_symbol(symbol)).name
+
+    def pair_of(path: Path, named: str | None) -> str:
+        if named is not None and named != sym:
+            raise DataError(
+                f"{path}: the file says {named} but the import is for {sym}; "
+                f"pass --symbol {named} (or rename the file)"
+            )
+        return sym
+
+    reports = _import(paths, pair_of, data_dir, drop_bad_rows, format, csv_options, progress)
+    return reports.get(sym) or ImportReport(symbol=sym, data_dir=store_root(data_dir))
+
+
+def import_by_name(
+    paths: Iterable[str | os.PathLike[str]],
+    data_dir: str | os.PathLike[str] | None = None,
+    drop_bad_rows: bool = False,
+    format: str = "auto",
+    csv_options: CsvOptions | None = None,
+    progress: bool = False,
+    default: str = DEFAULT_SYMBOL,
+) -> list[ImportReport]:
+    """:func:`import_files` with each file's pair taken from its name
+    (``HISTDATA_COM_ASCII_USDJPY_M12019.zip`` and ``DAT_ASCII_GBPUSD_M1_2017.csv`` say
+    theirs; a file whose name says none goes into ``default``), every symbol merged and
+    committed together, all or nothing. One report per symbol, in the table's order."""
+    base = _pair(normalize_symbol(default)).name
+
+    def pair_of(path: Path, named: str | None) -> str:
+        return base if named is None else _pair(named, path).name
+
+    reports = _import(paths, pair_of, data_dir, drop_bad_rows, format, csv_options, progress)
+    order = {s: i for i, s in enumerate(SYMBOLS)}
+    return [reports[s] for s in sorted(reports, key=lambda s: order.get(s, len(order)))]
+
+
+def _import(
+    paths: Iterable[str | os.PathLike[str]],
+    pair_of: Callable[[Path, str | None], str],
+    data_dir: str | os.PathLike[str] | None,
+    drop_bad_rows: bool,
+    format: str,
+    csv_options: CsvOptions | None,
+    progress: bool,
+) -> dict[str, ImportReport]:
+    """Read and check every file, put each in the symbol ``pair_of(path, named)`` says,
+    then stage every symbol's year files and commit them in one journal entry."""
     root = store_root(data_dir)
     files, skipped = expand_paths(paths)
-    report = ImportReport(symbol=sym, data_dir=root, skipped=skipped)
-    sources = _Sources()
-    frames: list[pd.DataFrame] = []
-    ticks: list[TickFile] = []
+    groups: dict[str, _Group] = {}
+
+    def group(sym: str) -> _Group:
+        if sym not in groups:
+            groups[sym] = _Group(ImportReport(symbol=sym, data_dir=root))
+        return groups[sym]
+
     for path in _progress(files, len(files), "reading", progress):
         try:
             parsed = read_file(path, format, csv_options)
         except (OSError, UnicodeError) as exc:
             raise DataError(f"{path}: cannot read ({exc})") from exc
         if isinstance(parsed, Skipped):
-            report.skipped.append(parsed)
+            skipped.append(parsed)
             continue
-        named = parsed.symbol if isinstance(parsed, TickFile) else symbol_in_name(parsed.source)
-        if named is None:
-            named = symbol_in_name(path.name)
-        if named is not None and named != sym:
-            raise DataError(
-                f"{path}: the file says {named} but the import is for {sym}; "
-                f"pass --symbol {named} (or rename the file)"
-            )
+        sym = pair_of(path, _named(path, parsed))
+        spec, g = _pair(sym, path), group(sym)
         if isinstance(parsed, TickFile):
             check_ticks(parsed)
-            ticks.append(parsed)
-            report.tick_files.append(
+            _check_range(path, spec, float(parsed.bid.min()), float(parsed.ask.max()))
+            g.ticks.append(parsed)
+            g.report.tick_files.append(
                 FileReport(
                     path=path,
                     source=parsed.source,
@@ -496,9 +598,11 @@ def import_files(
             )
             continue
         check = clean_file(parsed, drop_bad_rows=drop_bad_rows)
-        f = _canonical(parsed, sources.add(parsed.source, str(path)))
-        frames.append(f)
-        report.files.append(
+        f = _canonical(parsed, g.sources.add(parsed.source, str(path)))
+        if len(f):
+            _check_range(path, spec, float(f["low"].min()), float(f["high"].max()))
+        g.frames.append(f)
+        g.report.files.append(
             FileReport(
                 path=path,
                 source=parsed.source,
@@ -512,32 +616,41 @@ def import_files(
                 last=pd.Timestamp(int(f["time"].iloc[-1]), tz="UTC"),
             )
         )
-    if not frames and not ticks:
-        if not report.skipped:
+    if not groups:
+        if not skipped:
             raise DataError("nothing to import: no data files given")
-        raise _none_readable(report.skipped)
+        raise _none_readable(skipped)
+    first = next(iter(groups.values())).report
+    first.skipped = skipped  # the files no pair took are listed once
 
     with journal.locked(root):
         journal.recover(root)
         staging = Path(tempfile.mkdtemp(prefix=".staging-", dir=root))
         try:
             staged: dict[Path, Path] = {}
-            if frames:
-                _stage_bars(sym, frames, sources, data_dir, staging, report, staged, progress)
-            if ticks:
-                _stage_ticks(sym, ticks, data_dir, staging, report, staged)
+            for sym, g in groups.items():
+                folder = staging / sym
+                folder.mkdir()
+                if g.frames:
+                    _stage_bars(
+                        sym, g.frames, g.sources, data_dir, folder, g.report, staged, progress
+                    )
+                if g.ticks:
+                    _stage_ticks(sym, g.ticks, data_dir, folder, g.report, staged)
             if staged:
                 journal.commit(root, staged)
         finally:
             shutil.rmtree(staging, ignore_errors=True)
-    for dataset, total in (("bars", report.total), ("ticks", report.ticks_total)):
-        if dataset == "ticks" and not ticks:
-            continue
-        for y in available_years(sym, data_dir, dataset):
-            total.setdefault(y, _count(partition_path(sym, y, data_dir, dataset)))
-    report.total = dict(sorted(report.total.items()))
-    report.ticks_total = dict(sorted(report.ticks_total.items()))
-    return report
+    for sym, g in groups.items():
+        report = g.report
+        for dataset, total in (("bars", report.total), ("ticks", report.ticks_total)):
+            if dataset == "ticks" and not g.ticks:
+                continue
+            for y in available_years(sym, data_dir, dataset):
+                total.setdefault(y, _count(partition_path(sym, y, data_dir, dataset)))
+        report.total = dict(sorted(report.total.items()))
+        report.ticks_total = dict(sorted(report.ticks_total.items()))
+    return {sym: g.report for sym, g in groups.items()}
 
 
 def _years_of(ns: np.ndarray) -> np.ndarray:

@@ -158,17 +158,22 @@ _CURRENCIES = set(
 _PAIR_RE = re.compile(r"(?<![A-Z])([A-Z]{6})(?![A-Z])")
 
 
-def symbol_in_name(name: str) -> str | None:
-    """The currency pair a file name mentions (``DAT_ASCII_EURUSD_M1_2019.csv``,
-    ``HISTDATA_COM_ASCII_USDJPY_M12018.zip``), if any.
-
-    An import is for one symbol per file; a file whose name says another pair
-    (``DAT_ASCII_GBPUSD_M1_2019.csv`` in an EURUSD import) is refused rather than
-    merged into the wrong series. Only names that spell two known ISO currencies count,
-    so ``BID_candles`` or a date never look like a pair.
-    """
+def symbols_in_name(name: str) -> list[str]:
+    """Every currency pair a name mentions, in order (a HistData zip's label
+    ``HISTDATA_COM_ASCII_USDJPY_M12019.zip:DAT_ASCII_USDJPY_M1_2019.csv`` mentions one
+    twice). Only names that spell two known ISO currencies count, so ``BID_candles``
+    or a date never look like a pair."""
+    out = []
     for m in _PAIR_RE.finditer(name.upper().replace("-", "_")):
         pair = m.group(1)
         if pair[:3] in _CURRENCIES and pair[3:] in _CURRENCIES and pair[:3] != pair[3:]:
-            return pair
-    return None
+            out.append(pair)
+    return out
+
+
+def symbol_in_name(name: str) -> str | None:
+    """The first currency pair a file name mentions (``DAT_ASCII_EURUSD_M1_2019.csv``),
+    if any: an import puts a file into the pair its name says, and refuses one whose
+    name says another pair than the import's."""
+    found = symbols_in_name(name)
+    return found[0] if found else None
