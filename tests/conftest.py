@@ -30,9 +30,6 @@ passive_openmp()  # before any test module imports XGBoost or torch (and inherit
 #                       Dukascopy .bi5 ticks and candles, 2019-02-04/05), or skip.
 #   tick_store          Data dir of a store holding only those two days (ticks and the
 #                       feed's minute candles as bars), imported once (about 1 s).
-#   fx_majors_raw       Path of ../shared/data/fx-majors/raw: HistData M1 bid zips of
-#                       GBPUSD, USDJPY, USDCHF, AUDUSD, USDCAD for 2017-2019 (its
-#                       SOURCES.md; ``FX_MAJOR_FILES`` names each pair's three), or skip.
 #
 # ``series_paths(raw)`` lists the inputs of the series import (the EMM prepared folder,
 # the FFML yearly zips and the HistData monthly files), the same as the documented
@@ -53,23 +50,6 @@ SHARED = (
 EURUSD_RAW = SHARED / "data" / "eurusd" / "raw"
 EURUSD_TICKS = SHARED / "data" / "eurusd" / "ticks" / "dukascopy"
 TICK_COUNT = 266_219  # ticks in EURUSD_TICKS (its SOURCES.md)
-FX_MAJORS_RAW = SHARED / "data" / "fx-majors" / "raw"
-FX_MAJORS = ("GBPUSD", "USDJPY", "USDCHF", "AUDUSD", "USDCAD")
-
-
-def fx_major_files(raw: Path, pair: str) -> dict[int, Path]:
-    """The 2017, 2018 and 2019 HistData zips of ``pair`` under ``raw`` (SOURCES.md: two
-    repositories, two naming patterns)."""
-    return {
-        2017: raw
-        / "parrondo__deeptrading/data/raw"
-        / pair.lower()
-        / f"HISTDATA_COM_ASCII_{pair}_M1_2017.zip",
-        2018: raw / "shengsheng555__FFML" / f"HISTDATA_COM_ASCII_{pair}_M12018.zip",
-        2019: raw / "shengsheng555__FFML" / f"HISTDATA_COM_ASCII_{pair}_M12019.zip",
-    }
-
-
 # distinct bars per UTC year of the 2016-2019 series (raw/SOURCES.md)
 EURUSD_YEAR_BARS = {2016: 372_679, 2017: 371_635, 2018: 372_607, 2019: 372_470}
 
@@ -141,11 +121,6 @@ def tick_store(eurusd_ticks: Path, tmp_path_factory: pytest.TempPathFactory) -> 
     data_dir = tmp_path_factory.mktemp("tick_store")
     import_files([eurusd_ticks], symbol="EURUSD", data_dir=data_dir)
     return data_dir
-
-
-@pytest.fixture(scope="session")
-def fx_majors_raw() -> Path:
-    return require_shared(FX_MAJORS_RAW)
 
 
 # ============================ end of section fxdelay.data ============================

@@ -300,16 +300,16 @@ def eur_store(tmp_path: Path) -> Path:
     return tmp_path / "store"
 
 
-def test_import_by_name_puts_each_file_in_its_pair(fx_majors_raw: Path, tmp_path, capsys):
+def test_import_by_name_puts_each_file_in_its_pair(majors_raw: Path, tmp_path, capsys):
     """One command, no --symbol, both HistData naming patterns: USD-JPY's 2019 zip
     (``..._M12019.zip``) and GBP-USD's 2017 zip (``..._M1_2017.zip``) go into their own
     symbols, every minute of each (SOURCES.md's counts), EURUSD untouched."""
-    from conftest import fx_major_files
+    from conftest import majors_files
 
     from fxdelay.data import available_years, load_bars
 
-    jpy = fx_major_files(fx_majors_raw, "USDJPY")[2019]
-    gbp = fx_major_files(fx_majors_raw, "GBPUSD")[2017]
+    jpy = majors_files(majors_raw, "USDJPY")[2]
+    gbp = majors_files(majors_raw, "GBPUSD")[0]
     store = tmp_path / "store"
     assert main(["data", "import", str(jpy), str(gbp), "--data-dir", str(store), "--quiet"]) == 0
     out = capsys.readouterr().out.splitlines()
@@ -325,14 +325,14 @@ def test_import_by_name_puts_each_file_in_its_pair(fx_majors_raw: Path, tmp_path
     assert bars["USDJPY"].index[0] == pd.Timestamp("2019-01-01 22:00", tz="UTC")  # EST + 5 h
 
 
-def _jpy_csv(fx_majors_raw: Path, folder: Path, name: str, rows: int = 2000) -> Path:
+def _jpy_csv(majors_raw: Path, folder: Path, name: str, rows: int = 2000) -> Path:
     """The first ``rows`` minutes of the real USD-JPY 2019 file, under a name that says
     no pair (so only its prices can tell)."""
     import zipfile
 
-    from conftest import fx_major_files
+    from conftest import majors_files
 
-    with zipfile.ZipFile(fx_major_files(fx_majors_raw, "USDJPY")[2019]) as z:
+    with zipfile.ZipFile(majors_files(majors_raw, "USDJPY")[2]) as z:
         text = z.read("DAT_ASCII_USDJPY_M1_2019.csv").decode()
     path = folder / name
     path.write_text("".join(text.splitlines(keepends=True)[:rows]))
@@ -340,14 +340,12 @@ def _jpy_csv(fx_majors_raw: Path, folder: Path, name: str, rows: int = 2000) -> 
 
 
 @pytest.mark.parametrize("symbol", [["--symbol", "EURUSD"], []])
-def test_usdjpy_file_forced_into_eurusd_is_refused(
-    fx_majors_raw, eur_store, tmp_path, capsys, symbol
-):
+def test_usdjpy_file_forced_into_eurusd_is_refused(majors_raw, eur_store, tmp_path, capsys, symbol):
     """Real USD-JPY bars (108-110) in a file whose name says no pair, imported as EURUSD
     (explicitly, or by default): one sentence naming the file and EUR-USD's range, exit
     2, the store byte for byte as it was."""
     before = _snapshot(eur_store)
-    path = _jpy_csv(fx_majors_raw, tmp_path, "bars_2019.csv")
+    path = _jpy_csv(majors_raw, tmp_path, "bars_2019.csv")
     assert main(["data", "import", str(path), "--data-dir", str(eur_store), *symbol]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1
@@ -357,21 +355,21 @@ def test_usdjpy_file_forced_into_eurusd_is_refused(
     assert _snapshot(eur_store) == before
 
 
-def test_the_same_file_imports_as_usdjpy(fx_majors_raw, tmp_path):
+def test_the_same_file_imports_as_usdjpy(majors_raw, tmp_path):
     from fxdelay.data import import_files
 
-    path = _jpy_csv(fx_majors_raw, tmp_path, "bars_2019.csv")
+    path = _jpy_csv(majors_raw, tmp_path, "bars_2019.csv")
     r = import_files([path], symbol="usdjpy", data_dir=tmp_path / "store")
     assert r.symbol == "USDJPY" and r.total == {2019: 2000}
 
 
 def test_a_file_named_for_another_pair_is_refused_under_an_explicit_symbol(
-    fx_majors_raw, eur_store, capsys
+    majors_raw, eur_store, capsys
 ):
-    from conftest import fx_major_files
+    from conftest import majors_files
 
     before = _snapshot(eur_store)
-    jpy = fx_major_files(fx_majors_raw, "USDJPY")[2018]
+    jpy = majors_files(majors_raw, "USDJPY")[1]
     assert (
         main(["data", "import", str(jpy), "--symbol", "EURUSD", "--data-dir", str(eur_store)]) == 2
     )
