@@ -162,3 +162,20 @@ def test_published_block_from_the_runs_own_files(pairs_run: Path, tmp_path: Path
     n = int(table["delay_cost_detectable"].sum())
     assert f"(a) is detectable from zero on {n} of 2 pairs" in block
     assert "commit `0123456789`" in block and "10 min wall" in block
+
+
+def test_the_pairs_grid_names_each_pairs_stages_once(pairs_store: Path, tmp_path: Path) -> None:
+    """The pairs are independent jobs of one grid: each pair's stages under its own
+    configuration, each folder once."""
+    from fxdelay.pipeline import Pipeline
+    from fxdelay.studies.pairs import pair_stages, plan_pairs
+
+    base = Pipeline(RunConfig(seeds=(0, 1)), pairs_store, tmp_path, progress=None)
+    caches = plan_pairs(base, PairsRequest(2019, ("EURUSD", "USDJPY")))
+    stages = pair_stages(caches)
+    folders = {base.stage_folder(s) for s in stages}
+    # per pair: 2 experts, 2 DIDA runs, 2 delayed FQI and the decomposition's 2 0-s DIDA runs
+    assert len(folders) == len(stages) == 2 * 8
+    by_pair = {s.config.market.symbol: s.config.train_years for s in stages}
+    assert by_pair == {"EURUSD": (2016, 2017), "USDJPY": (2017,)}
+    assert not any(tmp_path.iterdir())  # planning trains nothing
