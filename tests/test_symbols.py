@@ -462,3 +462,152 @@ def test_ticks_outside_their_pairs_range_are_refused(eurusd_ticks, tmp_path):
         unregister_symbol("EURSEK")
     assert not (tmp_path / "store" / "ticks").exists()
     assert not (tmp_path / "store" / "bars").exists()
+
+
+# --------------------------------------------------------------------------- models per pair
+
+CHANGES = [0, 1.2, -2.1, 6.4, -0.5, 3.1, -4.1, 0, 2.0, -1.0, 0.5, 0, 0, 0, 0]  # pips
+
+
+def _pair_market(symbol: str, day: str = "2019-01-02", state: str = "lags"):
+    """One 07:00-07:05 session of the same moves in pips on ``symbol`` (EUR-USD near
+    1.1, USD-JPY near 109.7): the same state, each in its own pair's pips."""
+    base = {"EURUSD": 1.1, "USDJPY": 109.7}[symbol]
+    closes = base + np.cumsum(CHANGES) * symbol_spec(symbol).pip
+    opens = np.concatenate([[closes[0]], closes[:-1]])
+    cfg = MarketConfig(
+        symbol=symbol, session_start="07:00", session_end="07:05", window=3, state=state
+    )
+    return build_market(cfg, bars=bars_frame(opens, closes, start=f"{day} 06:55"))
+
+
+@pytest.fixture
+def eur_models(tmp_path):
+    """An FQI expert and a one-iteration DIDA run, both really trained (in well under a
+    second) on a EUR-USD session, saved under ``tmp_path``."""
+    from market_helpers import exact_xgb
+
+    from fxdelay.learning.dida import DIDAConfig, ExtraTreesParams
+    from fxdelay.learning.dida_run import DIDARunConfig, train_dida_run
+    from fxdelay.learning.expert import ExpertConfig, train_expert
+    from fxdelay.learning.fqi import FQIConfig
+
+    train, val = _pair_market("EURUSD"), _pair_market("EURUSD", "2018-01-02")
+    cfg = ExpertConfig(
+        market=train.config,
+        fqi=FQIConfig(iterations=1, xgb=exact_xgb(1, 2)),
+        train_years=(2019,),
+        validation_year=2018,
+    )
+    expert = train_expert(cfg, 0, train, val, tmp_path)
+    trees = ExtraTreesParams(n_estimators=1, max_samples=None, threads=1)
+    run_cfg = DIDARunConfig(cfg, DIDAConfig(iterations=1, params=trees), 10.0, 0)
+    run = train_dida_run(run_cfg, expert, train, val, [], tmp_path)
+    return expert, run
+
+
+def _on_jpy(config):
+    """The same configuration on USD-JPY (its spread kept in pips)."""
+    import dataclasses
+
+    from fxdelay.learning.dida_run import DIDARunConfig
+
+    if isinstance(config, DIDARunConfig):
+        return dataclasses.replace(config, expert=_on_jpy(config.expert))
+    return dataclasses.replace(config, market=config.market.with_symbol("USDJPY"))
+
+
+EXPERT_REFUSED = (
+    "was trained on EURUSD and cannot act on USDJPY: its state is EURUSD's price changes "
+    "in EURUSD's pips; train one on USDJPY"
+)
+
+
+def test_an_expert_trained_on_one_pair_is_refused_for_another(eur_models, tmp_path):
+    """In memory (its tables on a USD-JPY market), from disk (its folder where a USD-JPY
+    expert would be, through the stage cache) and as a training input: one sentence."""
+    import shutil
+
+    from fxdelay.common.errors import ModelError
+    from fxdelay.learning.expert import expert_dir, load_expert, train_expert
+    from fxdelay.pipeline import Pipeline
+
+    expert, _ = eur_models
+    jpy = _pair_market("USDJPY")
+    assert expert.table(_pair_market("EURUSD")).shape == (1, 5, 3)
+    for act in (expert.table, expert.label_table):
+        with pytest.raises(ModelError, match=f"^the expert of seed 0 {EXPERT_REFUSED}$"):
+            act(jpy)
+    jpy_cfg = _on_jpy(expert.config)
+    folder = expert_dir(tmp_path / "jpy", jpy_cfg, 0)
+    shutil.copytree(expert_dir(tmp_path, expert.config, 0), folder)
+    with pytest.raises(ModelError, match=f"^the expert in {folder} {EXPERT_REFUSED}$"):
+        load_expert(folder, expect=jpy_cfg)
+    run = RunConfig(
+        market=jpy_cfg.market,
+        fqi=jpy_cfg.fqi,
+        train_years=jpy_cfg.train_years,
+        validation_year=jpy_cfg.validation_year,
+        seeds=(0,),
+    )
+    with pytest.raises(ModelError, match=f"^the expert in {folder} {EXPERT_REFUSED}$"):
+        Pipeline(run, tmp_path / "no-store", tmp_path / "jpy").expert(0, train_missing=False)
+    with pytest.raises(ModelError, match=f"^an expert for EURUSD {EXPERT_REFUSED}$"):
+        train_expert(expert.config, 1, jpy, jpy, tmp_path)
+
+
+def test_a_dida_run_trained_on_one_pair_is_refused_for_another(eur_models, tmp_path):
+    import shutil
+
+    from fxdelay.common.errors import ModelError
+    from fxdelay.learning.dida_run import read_dida_run, train_dida_run
+
+    expert, run = eur_models
+    jpy = _pair_market("USDJPY")
+    assert run.action_table(2020, market=lambda: _pair_market("EURUSD")).shape == (1, 5, 3)
+    with pytest.raises(ModelError, match=f"^the DIDA run in {run.folder} {EXPERT_REFUSED}$"):
+        run.action_table(2020, market=lambda: jpy)
+    jpy_cfg = _on_jpy(run.config)
+    folder = jpy_cfg.folder(tmp_path / "jpy")
+    shutil.copytree(run.folder, folder)
+    with pytest.raises(ModelError, match=f"^the DIDA run in {folder} {EXPERT_REFUSED}$"):
+        read_dida_run(jpy_cfg, folder)
+    with pytest.raises(ModelError, match=f"^a DIDA run for EURUSD {EXPERT_REFUSED}$"):
+        train_dida_run(run.config, expert, jpy, jpy, [], tmp_path / "again")
+
+
+def test_manifests_record_the_state_definition(eur_models):
+    import json
+
+    from fxdelay.learning.expert import expert_dir
+
+    expert, run = eur_models
+    want = {"symbol": "EURUSD", "pip": 1e-4, "state": "lags", "window": 3}
+    for folder in (expert_dir(run.folder.parents[2], expert.config, 0), run.folder):
+        state = json.loads((folder / "manifest.json").read_text())["state"]
+        assert {k: state[k] for k in want} == want
+
+
+def test_a_model_whose_pip_the_table_no_longer_gives_is_refused(eur_models):
+    """A pair whose table entry changed (here a plug-in re-registering EURUSD with
+    another pip) makes every saved model of it unusable, in one sentence."""
+    import dataclasses
+
+    from fxdelay.common.errors import ModelError
+    from fxdelay.learning.expert import expert_dir, load_expert
+    from fxdelay.market.config import refuse_other_pair
+
+    expert, run = eur_models
+    folder = expert_dir(run.folder.parents[2], expert.config, 0)
+    old = SYMBOLS["EURUSD"]
+    SYMBOLS["EURUSD"] = dataclasses.replace(old, pip=1e-5)
+    try:
+        with pytest.raises(
+            ModelError,
+            match=r"learnt EURUSD's state with a pip of 0.0001, but the symbol table now "
+            r"gives 1e-05; train it again$",
+        ):
+            load_expert(folder, expect=expert.config)
+    finally:
+        SYMBOLS["EURUSD"] = old
+    refuse_other_pair("x", {}, expert.config.market)  # nothing recorded: nothing to refuse

@@ -27,6 +27,7 @@ import pyarrow as pa
 from fxdelay.data.layout import normalize_symbol, partition_path, store_root, years_text
 from fxdelay.data.read import available_years, read_partition
 from fxdelay.data.stats import PAUSE_MIN, read_summary
+from fxdelay.data.symbols import SYMBOLS
 
 MONTHS = ("Jan", "Feb", "Mar", "Apr", "May", "Jun", "Jul", "Aug", "Sep", "Oct", "Nov", "Dec")
 
@@ -60,6 +61,7 @@ class TickInfo:
     last: pd.Timestamp | None
     total: int
     median_spread: float | None
+    pip: float | None = None  # the pair's (the symbol table's), to print the spread in pips
 
     def to_dict(self) -> dict:
         return {
@@ -77,9 +79,11 @@ class TickInfo:
             f"Ticks: {self.total:,} in {len(self.days)} UTC day(s), "
             f"{self.first:%Y-%m-%d %H:%M:%S} .. {self.last:%Y-%m-%d %H:%M:%S} UTC"
             + (
-                f", median spread {self.median_spread / 1e-4:.2f} pip"
-                if self.median_spread is not None
-                else ""
+                ""
+                if self.median_spread is None
+                else f", median spread {self.median_spread / self.pip:.2f} pip"
+                if self.pip
+                else f", median spread {self.median_spread:g}"
             ),
         ]
         out += [f"  {d:%Y-%m-%d %a}: {n:>9,} ticks" for d, n in self.days.items()]
@@ -199,6 +203,7 @@ def _tick_info(sym: str, data_dir) -> TickInfo | None:
         last=pd.Timestamp(max(s["last"] for s in sums), tz="UTC"),
         total=sum(s["rows"] for s in sums),
         median_spread=float(np.median(medians)) if medians else None,
+        pip=SYMBOLS[sym].pip if sym in SYMBOLS else None,
     )
 
 

@@ -139,7 +139,7 @@ def symbol_names() -> list[str]:
 
 for _spec in (
     SymbolSpec("EURUSD", 1e-4, 5, 0.1, (0.75, 1.70), "EUR-USD: 0.82 (2000) to 1.60 (2008)"),
-    SymbolSpec("GBPUSD", 1e-4, 5, 0.1, (0.95, 2.25), "GBP-USD: 1.04 (2022) to 2.12 (2007)"),
+    SymbolSpec("GBPUSD", 1e-4, 5, 0.1, (0.95, 2.25), "GBP-USD: 1.035 (2022) to 2.12 (2007)"),
     SymbolSpec("USDJPY", 1e-2, 3, 0.1, (70.0, 170.0), "USD-JPY: 75.3 (2011) to 162 (2024)"),
     SymbolSpec("USDCHF", 1e-4, 5, 0.1, (0.65, 1.95), "USD-CHF: 0.71 (2011) to 1.83 (2000)"),
     SymbolSpec("AUDUSD", 1e-4, 5, 0.1, (0.42, 1.18), "AUD-USD: 0.48 (2001) to 1.11 (2011)"),

@@ -57,7 +57,7 @@ from fxdelay.learning.imitators import (
     load_imitator,
     params_from_json,
 )
-from fxdelay.market.config import MarketConfig
+from fxdelay.market.config import MarketConfig, refuse_other_pair
 from fxdelay.market.label_worlds import check_trainable
 from fxdelay.market.market import Market
 
@@ -184,7 +184,9 @@ class DIDARun:
             return np.asarray(self.tables(year)[k - 1])
         if market is None:
             raise ModelError(f"DIDA run {self.folder} has no action tables for {year}")
-        return predict_table(self.model(k), market().agent_features(), self.config.n_pending)
+        m = market()
+        refuse_other_pair(f"the DIDA run in {self.folder}", self.config.market, m.config)
+        return predict_table(self.model(k), m.agent_features(), self.config.n_pending)
 
     def model(self, iteration: int | None = None) -> Imitator:
         """The imitator of an iteration (default: the selected one), loaded from disk
@@ -211,6 +213,8 @@ def read_dida_run(
     :class:`DamagedFileError`; a run of another configuration, :class:`ModelError`."""
     folder = Path(folder)
     man = manifest if manifest is not None else read_verified(folder, kind="dida")
+    recorded = man.get("state") or man.get("key", {}).get("expert", {}).get("market", {})
+    refuse_other_pair(f"the DIDA run in {folder}", recorded, config.market)
     if json.dumps(man.get("key"), sort_keys=True) != json.dumps(config.key(), sort_keys=True):
         raise ModelError(f"the DIDA run in {folder} was trained with a different configuration")
     refuse_pickled(folder, man.get("files", {}))  # an older fxdelay's joblib forest
@@ -484,6 +488,8 @@ def train_dida_run(
     identical to an uninterrupted one. Callers hold the stage's lock.
     """
     say = progress or (lambda _m: None)
+    for m in (train, validation, *others):
+        refuse_other_pair(f"a DIDA run for {config.market.symbol}", config.market, m.config)
     markets = {validation.years[0]: validation, **{m.years[0]: m for m in others}}
     val_year = validation.years[0]
     saves_all = imitator_class(config.dida.imitator).saves_all_iterations
@@ -540,6 +546,7 @@ def train_dida_run(
             kind="dida",
             config=config,
             key=config.key(),
+            state=config.market.state_definition(),
             selected_iteration=run.best.iteration,
             years=sorted(markets),
             train_years=train.years,

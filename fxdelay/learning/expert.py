@@ -36,7 +36,7 @@ from fxdelay.common.manifest import (
 )
 from fxdelay.common.progress import Progress as ProgressBar
 from fxdelay.learning.fqi import FQIConfig, FQIResult, QModel, XGBParams, fit_fqi
-from fxdelay.market.config import MarketConfig
+from fxdelay.market.config import MarketConfig, refuse_other_pair
 from fxdelay.market.market import Market
 
 Progress = Callable[[str], None]
@@ -102,6 +102,11 @@ class Expert:
         self.iteration = iteration
         self.scores = scores or []  # validation score of every FQI iteration
 
+    @property
+    def _what(self) -> str:
+        kind = "the delayed FQI" if self.config.fill_delay_s else "the expert"
+        return f"{kind} of seed {self.seed}"
+
     def q_values(self, features: np.ndarray, cost: np.ndarray, position: int) -> np.ndarray:
         """``Q(s, pos, a)`` in basis points ``(..., 3)`` for actions (-1, 0, +1)."""
         q = self.model.q_tilde(features)
@@ -110,7 +115,9 @@ class Expert:
 
     def table(self, market: Market) -> np.ndarray:
         """``(D, N, 3)`` action per previous position, deciding on what is known at the
-        bar close (used without delay as the reference, and naively under the delay)."""
+        bar close (used without delay as the reference, and naively under the delay).
+        A market of another pair than the expert's is refused (its state is per pair)."""
+        refuse_other_pair(self._what, self.config.market, market.config)
         _, cost = market.returns_and_costs(0.0)
         return self.model.greedy_table(market.agent_features(), cost[:, :-1])
 
@@ -122,6 +129,7 @@ class Expert:
         hindsight), with that state priced by label world ``world``
         (:mod:`fxdelay.market.label_worlds`; a bridge path is drawn from this expert's
         seed unless the name gives one)."""
+        refuse_other_pair(self._what, self.config.market, market.config)
         delay = market.config.delay_s if delay_s is None else delay_s
         _, cost = market.returns_and_costs(delay)
         feats = market.label_features(delay, world, seed=self.seed)
@@ -204,6 +212,8 @@ def train_expert(
     uninterrupted one. Callers hold the stage's lock (:func:`fxdelay.common.lock.stage_lock`).
     """
     say = progress or (lambda _msg: None)
+    for m in (train, validation):
+        refuse_other_pair(f"an expert for {config.market.symbol}", config.market, m.config)
     final = expert_dir(root, config, seed)
     ckpt = _checkpoint(final, config, seed)
     start, history = _load_checkpoint(ckpt, config, seed, say)
@@ -255,6 +265,7 @@ def train_expert(
             train_days=[str(train.days[0].date()), str(train.days[-1].date())],
             validation_days=[str(validation.days[0].date()), str(validation.days[-1].date())],
             key=config.key(),
+            state=config.market.state_definition(),
             train_seconds=history[-1]["elapsed_s"] if history else 0.0,
         )
     shutil.rmtree(ckpt.folder, ignore_errors=True)
@@ -298,6 +309,9 @@ def load_expert(
         selected = int(man["selected_iteration"])
     except (KeyError, TypeError, ValueError):
         raise DamagedFileError(folder / "manifest.json", "its configuration is malformed") from None
+    if expect is not None:
+        recorded = man.get("state") or man.get("key", {}).get("market", {})
+        refuse_other_pair(f"the expert in {folder}", recorded, expect.market)
     if expect is not None and json.dumps(man.get("key"), sort_keys=True) != json.dumps(
         expect.key(), sort_keys=True
     ):

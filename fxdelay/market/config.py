@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 from fxdelay.common.delay import Delay
-from fxdelay.common.errors import ConfigError
+from fxdelay.common.errors import ConfigError, ModelError
 from fxdelay.data.symbols import DEFAULT_SYMBOL, SymbolSpec, symbol_spec
 
 #: ``MarketConfig.spread``'s default: the pair's own default spread (the symbol table's
@@ -118,6 +119,19 @@ class MarketConfig:
         """One pip of the pair in price units: the unit of the state's price changes."""
         return self.pair.pip
 
+    def state_definition(self) -> dict[str, Any]:
+        """What a model's inputs mean, as its manifest records it: the pair and its pip
+        (every price change of the state is in that pip, so a model learnt on one pair
+        reads another's state 100 times off, or on another market altogether), the
+        state's kind and its window and minutes."""
+        return {
+            "symbol": self.symbol,
+            "pip": self.pip,
+            "state": self.state,
+            "window": self.window,
+            "returns_minutes": list(self.returns_minutes),
+        }
+
     def with_symbol(self, symbol: str) -> MarketConfig:
         """This market on another pair, its constant spread kept in pips (0.1 pip on
         EUR-USD is 0.1 pip on USD-JPY); ``"data"`` stays the store's column."""
@@ -169,3 +183,27 @@ class MarketConfig:
         from dataclasses import replace
 
         return replace(self, delay_s=float(delay_s))
+
+
+def refuse_other_pair(
+    what: str, trained: MarketConfig | dict[str, Any], market: MarketConfig
+) -> None:
+    """One sentence when a model trained on one pair is given another's market: the
+    state is defined per pair (:meth:`MarketConfig.state_definition`). ``trained`` is
+    the model's market configuration, or the state definition (or market key) its
+    manifest recorded; a recorded pip that the symbol table no longer gives is refused
+    too."""
+    if isinstance(trained, MarketConfig):
+        trained = trained.state_definition()
+    symbol = str(trained.get("symbol", market.symbol))
+    if symbol != market.symbol:
+        raise ModelError(
+            f"{what} was trained on {symbol} and cannot act on {market.symbol}: its state is "
+            f"{symbol}'s price changes in {symbol}'s pips; train one on {market.symbol}"
+        )
+    pip = trained.get("pip")
+    if pip is not None and float(pip) != market.pip:
+        raise ModelError(
+            f"{what} learnt {symbol}'s state with a pip of {float(pip):g}, but the symbol "
+            f"table now gives {market.pip:g}; train it again"
+        )

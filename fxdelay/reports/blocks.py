@@ -936,3 +936,32 @@ def pairs_table(results: Results) -> str:
         f"`docs/results/{PAIRS}/pairs.csv` (command `{timing['command']}` at commit "
         f"`{timing['commit'][:10]}`, {timing['figures']['wall_s'] / 60:.0f} min wall)."
     )
+
+
+def data_symbols(results: Results) -> str:
+    """The symbol table as the code holds it (:data:`fxdelay.data.symbols.SYMBOLS`):
+    each pair's pip, quote precision, default spread and plausible range. It reads the
+    registry, not ``results`` (the table's one home is the code; the block keeps the
+    page equal to it, and a test fails when a pair changes without publishing)."""
+    from fxdelay.data.symbols import SYMBOLS
+
+    rows = [
+        [
+            f"`{s.name}`",
+            f"{s.pip:g}",
+            str(s.decimals),
+            f"{s.spread_pips:g} pip = {s.default_spread:g}",
+            s.range_text(),
+            s.help,
+        ]
+        for s in SYMBOLS.values()
+    ]
+    header = [
+        "symbol",
+        "pip",
+        "decimals",
+        "default spread",
+        "plausible range",
+        "lows and highs since 1990",
+    ]
+    return md_table(header, rows)

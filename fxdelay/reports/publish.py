@@ -9,7 +9,8 @@ README.md and every ``docs/**/*.md`` may hold marked blocks::
 Each name is one renderer in :data:`BLOCKS` (one function in
 :mod:`fxdelay.reports.blocks` plus one registry line here). A renderer reads only the
 files under ``docs/results/`` (each study's CSV/JSON, with its manifest, command and
-commit beside it) and returns the block's Markdown. So a number in a block is a number
+commit beside it) and returns the block's Markdown (``data.symbols`` alone renders a
+registry, the symbol table, whose one home is the code). So a number in a block is a number
 in a committed file, and the tests (``tests/test_publish.py``) fail when a block
 differs from what this command renders: a number typed by hand into a block, or a
 results file changed without publishing, is a failing test.
@@ -83,6 +84,7 @@ Renderer = Callable[[Results], str]
 # One line per published block: its name in the documents and the function that renders it.
 BLOCKS: dict[str, Renderer] = {
     "timing.commands": blocks.timing_commands,
+    "data.symbols": blocks.data_symbols,
     "trading.headline": blocks.trading_headline,
     "trading.decomposition": blocks.trading_decomposition,
     "trading.findings": blocks.trading_findings,
