@@ -87,6 +87,18 @@ def test_unknown_symbol_on_the_command_line_exits_2(tmp_path, capsys):
     assert not any(tmp_path.iterdir())  # nothing written
 
 
+@pytest.mark.parametrize("source", ["histdata", "dukascopy"])
+def test_unknown_symbol_is_refused_before_a_download(source, tmp_path, capsys):
+    """Nothing is fetched (the base URL is a closed port) and nothing written."""
+    argv = ["data", "download", "--source", source, "--symbol", "EURXYZ"]
+    argv += ["--start", "2019-02-04", "--end", "2019-02-05", "--years", "2019"]
+    argv += ["--base-url", "http://127.0.0.1:9", "--data-dir", str(tmp_path / "store")]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "unknown symbol 'EURXYZ'" in err
+    assert not (tmp_path / "store").exists()
+
+
 def test_register_and_unregister_a_pair():
     spec = SymbolSpec("NZDUSD", 1e-4, 5, 0.2, (0.35, 1.0), "NZD-USD")
     register_symbol(spec)

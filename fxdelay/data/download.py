@@ -26,6 +26,7 @@ from fxdelay.common.manifest import write_bytes_atomic
 from fxdelay.common.paths import data_dir as _data_dir
 from fxdelay.data.importer import ImportReport, import_files
 from fxdelay.data.layout import normalize_symbol as _symbol
+from fxdelay.data.symbols import symbol_spec
 
 HISTDATA_URL = "https://www.histdata.com"
 PAGE_PATH = "/download-free-forex-historical-data/?/ascii/1-minute-bar-quotes/{pair}/{year}"
@@ -139,9 +140,10 @@ def download(
 ) -> ImportReport:
     """Fetch HistData ASCII M1 yearly zips for ``years`` and import them (all or nothing).
 
-    Zips already in ``<data_dir>/downloads/`` are reused unless ``force``.
+    Zips already in ``<data_dir>/downloads/`` are reused unless ``force``. A pair the
+    symbol table does not know is refused before anything is fetched.
     """
-    sym = _symbol(symbol)
+    sym = symbol_spec(_symbol(symbol)).name
     ys = parse_years(years)
     dest = _data_dir(data_dir) / "downloads"
     got: list[Path] = []

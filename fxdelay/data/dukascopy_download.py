@@ -26,6 +26,7 @@ from fxdelay.common.manifest import write_bytes_atomic
 from fxdelay.common.paths import data_dir as _data_dir
 from fxdelay.data.importer import ImportReport, import_files
 from fxdelay.data.layout import normalize_symbol
+from fxdelay.data.symbols import symbol_spec
 
 DUKASCOPY_URL = "https://datafeed.dukascopy.com/datafeed"
 USER_AGENT = "fxdelay/0.1 (research use; Dukascopy's terms apply)"
@@ -88,10 +89,11 @@ def download_dukascopy(
     workers: int = 4,
 ) -> ImportReport:
     """Fetch the hour tick files of ``[start, end)`` (cached ones are reused unless
-    ``force``) and import them, all or nothing."""
+    ``force``) and import them, all or nothing; a pair the symbol table does not know
+    is refused before anything is fetched."""
     import requests
 
-    sym = normalize_symbol(symbol)
+    sym = symbol_spec(normalize_symbol(symbol)).name
     dest = _data_dir(data_dir) / "downloads" / "dukascopy"
     rels = hour_paths(sym, start, end)
     todo = [r for r in rels if force or not (dest / r).is_file()]
