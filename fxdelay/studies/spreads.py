@@ -35,8 +35,8 @@ if TYPE_CHECKING:
 MODES = ("retrain", "replay")
 
 BODY = """
-<p>{{ mode_text }} The measured Dukascopy median spread for 2019-02-04/05, 07-17 UTC, is
-0.30 pip. {{ verdict }}</p>
+<p>{{ mode_text }} Spreads are in the pair's own pips. The measured Dukascopy EUR-USD median
+spread for 2019-02-04/05, 07-17 UTC, is 0.30 pip. {{ verdict }}</p>
 {{ table(pivot) }}
 """
 

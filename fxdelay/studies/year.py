@@ -152,7 +152,7 @@ class View:
 
 
 OVERVIEW = """
-<p>Session {{ m.session_start }}-{{ m.session_end }} UTC, spread {{ m.spread }} (price units),
+<p>Session {{ m.session_start }}-{{ m.session_end }} UTC, spread {{ m.spread }} (price units{{ spread_pips }}),
 {{ n_days }} trading days ({{ first }} to {{ last }}).
 Experts: FQI + XGBoost trained on {{ train }}, iteration chosen on {{ cfg.validation_year }};
 DIDA: {{ imitator }}, {{ cfg.dida.iterations }} iterations, chosen on {{ cfg.validation_year }}.
@@ -160,9 +160,10 @@ Every model and setting was selected on {{ cfg.validation_year }} or earlier; {{
 never used to choose anything (the FQI settings came from a search scored on
 {{ cfg.validation_year }} only, see <code>fxdelay expert search</code>).
 Returns are simple, in % of the invested amount, spread included.
-The default spread is {{ m.spread }} price units; real Dukascopy quotes for two 2019 days have
-a median spread of 0.30 pip over 07-17 UTC (docs/design.md §7), so see the spread table for
-what the edge is worth at realistic costs.</p>
+Features and spreads are in {{ m.symbol }}'s pips ({{ m.pip }} price units, the symbol table).
+Real Dukascopy EUR-USD quotes for two 2019 days have a median spread of 0.30 pip over
+07-17 UTC (docs/design.md §7), so see the spread table for what the edge is worth at
+realistic costs.</p>
 """
 
 
@@ -182,6 +183,9 @@ def overview(cache: Pipeline, yr: YearResults, request: YearRequest) -> View:
         "last": m.days[-1].date(),
         "train": list(cfg.train_years),
         "imitator": cfg.dida.describe(),
+        "spread_pips": ""
+        if isinstance(cfg.market.spread, str)
+        else f", {cfg.market.pair.pips(cfg.market.spread):.3g} pip",
     }
     return View(Section(title, OVERVIEW, context, manifest=manifest_fields(yr), level=1))
 
