@@ -38,6 +38,7 @@ import re
 from dataclasses import dataclass
 
 from fxdelay.common.errors import ConfigError
+from fxdelay.common.registry import Registry
 
 
 @dataclass(frozen=True)
@@ -102,22 +103,17 @@ class SymbolSpec:
         return bool(low < lo or high > hi)
 
 
-SYMBOLS: dict[str, SymbolSpec] = {}
+SYMBOLS: Registry[SymbolSpec] = Registry("symbol")
 
 
 def register_symbol(spec: SymbolSpec) -> SymbolSpec:
     """Add a pair to the table (a new pair is one spec and one call here)."""
-    if spec.name in SYMBOLS:
-        raise ConfigError(f"symbol {spec.name!r} is already registered")
-    SYMBOLS[spec.name] = spec
-    return spec
+    return SYMBOLS.register(spec.name, spec)
 
 
 def unregister_symbol(name: str) -> None:
     """Remove a pair registered by :func:`register_symbol` (tests, plug-ins)."""
-    if name == DEFAULT_SYMBOL:
-        raise ConfigError(f"symbol {name!r} is the default and cannot be removed")
-    SYMBOLS.pop(name, None)
+    SYMBOLS.unregister(name)
 
 
 def symbol_spec(symbol: str) -> SymbolSpec:
@@ -148,6 +144,7 @@ for _spec in (
     register_symbol(_spec)
 #: the pair the product runs on when none is named (the paper's)
 DEFAULT_SYMBOL = "EURUSD"
+SYMBOLS.protect(DEFAULT_SYMBOL, "the default")
 
 
 # --------------------------------------------------------------------------- file names

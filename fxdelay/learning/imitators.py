@@ -38,6 +38,7 @@ from sklearn.ensemble import ExtraTreesClassifier
 from fxdelay.backtest.engine import n_histories
 from fxdelay.common.errors import ConfigError, ModelError
 from fxdelay.common.integrity import DamagedFileError, UnsafeFileError
+from fxdelay.common.registry import Registry
 from fxdelay.learning.forest_store import forest_description, load_forests, save_forests
 from fxdelay.learning.fqi import hist_tree_params
 
@@ -501,21 +502,23 @@ class ExtraTreesImitator:
 
 # -- the registry ------------------------------------------------------------------------
 
-IMITATORS: dict[str, type[Imitator]] = {c.name: c for c in (ExtraTreesImitator, BoostedImitator)}
+IMITATORS: Registry[type[Imitator]] = Registry("imitator")
 
 
 def register_imitator(cls: type[Imitator]) -> type[Imitator]:
     """Add an imitator class to the registry (usable as a class decorator): for an
     imitator defined outside this module (a plug-in, a test)."""
-    if cls.name in IMITATORS:
-        raise ConfigError(f"imitator {cls.name!r} is already registered")
-    IMITATORS[cls.name] = cls
-    return cls
+    return IMITATORS.register(cls.name, cls)
 
 
 def unregister_imitator(name: str) -> None:
     """Remove an imitator added by :func:`register_imitator`."""
-    IMITATORS.pop(name, None)
+    IMITATORS.unregister(name)
+
+
+for _builtin in (ExtraTreesImitator, BoostedImitator):
+    register_imitator(_builtin)
+    IMITATORS.protect(_builtin.name, "built in")
 
 
 def imitator_class(name: str) -> type[Imitator]:

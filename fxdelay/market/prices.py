@@ -46,6 +46,7 @@ from typing import TYPE_CHECKING, Any, Literal, Protocol
 import numpy as np
 
 from fxdelay.common.errors import ConfigError, DataError
+from fxdelay.common.registry import Registry
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -384,22 +385,17 @@ def _build_calibrated(
     return calibration
 
 
-PRICE_MODELS: dict[str, PriceModelSpec] = {}
+PRICE_MODELS: Registry[PriceModelSpec] = Registry("price model")
 
 
 def register_price_model(spec: PriceModelSpec) -> PriceModelSpec:
     """Add a model to the registry (a new model is one class and one call here)."""
-    if spec.name in PRICE_MODELS:
-        raise ConfigError(f"price model {spec.name!r} is already registered")
-    PRICE_MODELS[spec.name] = spec
-    return spec
+    return PRICE_MODELS.register(spec.name, spec)
 
 
 def unregister_price_model(name: str) -> None:
     """Remove a model registered by :func:`register_price_model` (tests, plug-ins)."""
-    if name in (LINE, REAL):
-        raise ConfigError(f"price model {name!r} is a reference and cannot be removed")
-    PRICE_MODELS.pop(name, None)
+    PRICE_MODELS.unregister(name)
 
 
 register_price_model(
@@ -440,6 +436,8 @@ register_price_model(
 #: the reference model's name (stages train under it) and the real ticks' name
 LINE: str = next(s.name for s in PRICE_MODELS.values() if s.line)
 REAL: str = next(s.name for s in PRICE_MODELS.values() if s.real)
+for _ref in (LINE, REAL):
+    PRICE_MODELS.protect(_ref, "a reference")
 
 
 def parse_price_model(name: str) -> tuple[PriceModelSpec, int]:
