@@ -184,10 +184,11 @@ class Pipeline:
         progress: Callable[[str], None] | None = _stderr,
     ) -> None:
         self.config = config or RunConfig()
-        self.data_dir = data_dir
+        # one type for every consumer (the store's readers take a path string)
+        self.data_dir = None if data_dir is None else str(data_dir)
         self.root = reports_dir(reports_root)
         self.say = progress or (lambda _m: None)
-        self._markets: dict[tuple[int, ...], Market] = {}
+        self._markets: dict[tuple[tuple[int, ...], str], Market] = {}
         self._experts: dict[int, Expert] = {}
         _OPEN[_cache_key(self.config, self.data_dir, self.root)] = self
 
@@ -377,7 +378,7 @@ class Pipeline:
             jobs: dict[str, Job] = {}
             for s in group:
                 name = str(self.stage_folder(s).resolve().relative_to(root))
-                threads = max(s.config.fqi.xgb.nthread, s.config.dida.params.threads)
+                threads = max(s.config.fqi.xgb.nthread, s.config.dida.threads)
                 job = Job(name, _build_stage, _StageJob(s, store, root), _finished_stage, threads)
                 jobs.setdefault(name, job)
             if jobs:
@@ -388,7 +389,8 @@ class Pipeline:
     def dida_table(self, run: DIDARun, year: int | str, iteration: int | None = None) -> np.ndarray:
         """DIDA's action table for ``year`` at ``iteration`` (see ``DIDARun.action_table``,
         the one place that decides it); a year the run did not tabulate is built here."""
-        return run.action_table(year, iteration, market=lambda: self.market(year))
+        # a year with no tables on disk is a calendar year ("train" always has them)
+        return run.action_table(year, iteration, market=lambda: self.market(int(year)))
 
     def imitator_runs(self, seed: int, delay_s: float | None = None) -> dict[str, DIDARun]:
         """The finished DIDA runs of ``seed`` by imitator: the same expert, market, delay

@@ -80,6 +80,11 @@ class DIDAConfig:
         one-minute changes, is the market's ``state="lags"`` (see ``RunConfig.paper``)."""
         return cls(imitator="extra-trees", params=ExtraTreesParams.paper(), **changes)
 
+    @property
+    def threads(self) -> int:
+        """The imitator's worker threads (every imitator's ``Params`` has them)."""
+        return int(getattr(self.params, "threads", 1))
+
     def with_threads(self, threads: int) -> DIDAConfig:
         params: Any = self.params
         return dataclasses.replace(self, params=dataclasses.replace(params, threads=threads))

@@ -27,6 +27,7 @@ from fxdelay.reports.wording import (
 )
 
 if TYPE_CHECKING:  # pragma: no cover
+    from fxdelay.backtest.uncertainty import Interval
     from fxdelay.reports.publish import Results
 
 TRADING = "trading_2019"
@@ -53,11 +54,12 @@ TERMS = {
 }
 
 
-def _parse_ci(cell: str, p: float = float("nan")):
+def _parse_ci(cell: str, p: float = float("nan")) -> Interval:
     m = _CI.match(str(cell))
     if not m:
         raise ValueError(f"{cell!r} is not 'estimate [low, high]'")
-    return interval(*map(float, m.groups()), p)
+    estimate, low, high = (float(g) for g in m.groups())
+    return interval(estimate, low, high, p)
 
 
 class _Decomposition:

@@ -36,11 +36,14 @@ def plot_policy_heatmap(
     grid = np.full((n_rows, actions.shape[1]), np.nan)
     grid[doy] = actions
     own = ax is None
-    if own:
+    if ax is None:
         fig = Figure(figsize=(8, 5 if n_rows <= 366 else 8), dpi=110)
         ax = fig.subplots()
+        assert isinstance(ax, Axes)
     else:
-        fig = ax.figure
+        parent = ax.get_figure(root=True)  # the Figure itself, also for an Axes in a SubFigure
+        assert isinstance(parent, Figure)
+        fig = parent
     h0 = session_start_min / 60.0
     h1 = h0 + actions.shape[1] / 60.0
     ax.imshow(
@@ -57,10 +60,11 @@ def plot_policy_heatmap(
     ax.set_xlabel("time of day (UTC, hours)")
     ax.set_ylabel("day of the year" if n_rows <= 366 else f"days since {days[0].date()}")
     ax.set_title(title, fontsize=10)
+    colours = [str(c) for c in np.asarray(ACTION_COLOURS.colors)]
     ax.legend(
         handles=[
             Patch(color=c, label=lab)
-            for c, lab in zip(ACTION_COLOURS.colors, ("short", "flat", "long"), strict=True)
+            for c, lab in zip(colours, ("short", "flat", "long"), strict=True)
         ],
         loc="upper right",
         fontsize=7,
@@ -69,4 +73,4 @@ def plot_policy_heatmap(
     if own and path is not None:
         fig.tight_layout()
         fig.savefig(path)
-        return fig
+    return fig
