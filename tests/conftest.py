@@ -50,7 +50,6 @@ SHARED = (
 EURUSD_RAW = SHARED / "data" / "eurusd" / "raw"
 EURUSD_TICKS = SHARED / "data" / "eurusd" / "ticks" / "dukascopy"
 TICK_COUNT = 266_219  # ticks in EURUSD_TICKS (its SOURCES.md)
-
 # distinct bars per UTC year of the 2016-2019 series (raw/SOURCES.md)
 EURUSD_YEAR_BARS = {2016: 372_679, 2017: 371_635, 2018: 372_607, 2019: 372_470}
 

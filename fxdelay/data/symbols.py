@@ -38,6 +38,7 @@ import re
 from dataclasses import dataclass
 
 from fxdelay.common.errors import ConfigError
+from fxdelay.common.registry import Registry
 
 
 @dataclass(frozen=True)
@@ -102,22 +103,17 @@ class SymbolSpec:
         return bool(low < lo or high > hi)
 
 
-SYMBOLS: dict[str, SymbolSpec] = {}
+SYMBOLS: Registry[SymbolSpec] = Registry("symbol")
 
 
 def register_symbol(spec: SymbolSpec) -> SymbolSpec:
     """Add a pair to the table (a new pair is one spec and one call here)."""
-    if spec.name in SYMBOLS:
-        raise ConfigError(f"symbol {spec.name!r} is already registered")
-    SYMBOLS[spec.name] = spec
-    return spec
+    return SYMBOLS.register(spec.name, spec)
 
 
 def unregister_symbol(name: str) -> None:
     """Remove a pair registered by :func:`register_symbol` (tests, plug-ins)."""
-    if name == DEFAULT_SYMBOL:
-        raise ConfigError(f"symbol {name!r} is the default and cannot be removed")
-    SYMBOLS.pop(name, None)
+    SYMBOLS.unregister(name)
 
 
 def symbol_spec(symbol: str) -> SymbolSpec:
@@ -139,7 +135,7 @@ def symbol_names() -> list[str]:
 
 for _spec in (
     SymbolSpec("EURUSD", 1e-4, 5, 0.1, (0.75, 1.70), "EUR-USD: 0.82 (2000) to 1.60 (2008)"),
-    SymbolSpec("GBPUSD", 1e-4, 5, 0.1, (0.95, 2.25), "GBP-USD: 1.04 (2022) to 2.12 (2007)"),
+    SymbolSpec("GBPUSD", 1e-4, 5, 0.1, (0.95, 2.25), "GBP-USD: 1.035 (2022) to 2.12 (2007)"),
     SymbolSpec("USDJPY", 1e-2, 3, 0.1, (70.0, 170.0), "USD-JPY: 75.3 (2011) to 162 (2024)"),
     SymbolSpec("USDCHF", 1e-4, 5, 0.1, (0.65, 1.95), "USD-CHF: 0.71 (2011) to 1.83 (2000)"),
     SymbolSpec("AUDUSD", 1e-4, 5, 0.1, (0.42, 1.18), "AUD-USD: 0.48 (2001) to 1.11 (2011)"),
@@ -148,6 +144,7 @@ for _spec in (
     register_symbol(_spec)
 #: the pair the product runs on when none is named (the paper's)
 DEFAULT_SYMBOL = "EURUSD"
+SYMBOLS.protect(DEFAULT_SYMBOL, "the default")
 
 
 # --------------------------------------------------------------------------- file names
@@ -158,17 +155,22 @@ _CURRENCIES = set(
 _PAIR_RE = re.compile(r"(?<![A-Z])([A-Z]{6})(?![A-Z])")
 
 
-def symbol_in_name(name: str) -> str | None:
-    """The currency pair a file name mentions (``DAT_ASCII_EURUSD_M1_2019.csv``,
-    ``HISTDATA_COM_ASCII_USDJPY_M12018.zip``), if any.
-
-    An import is for one symbol per file; a file whose name says another pair
-    (``DAT_ASCII_GBPUSD_M1_2019.csv`` in an EURUSD import) is refused rather than
-    merged into the wrong series. Only names that spell two known ISO currencies count,
-    so ``BID_candles`` or a date never look like a pair.
-    """
+def symbols_in_name(name: str) -> list[str]:
+    """Every currency pair a name mentions, in order (a HistData zip's label
+    ``HISTDATA_COM_ASCII_USDJPY_M12019.zip:DAT_ASCII_USDJPY_M1_2019.csv`` mentions one
+    twice). Only names that spell two known ISO currencies count, so ``BID_candles``
+    or a date never look like a pair."""
+    out = []
     for m in _PAIR_RE.finditer(name.upper().replace("-", "_")):
         pair = m.group(1)
         if pair[:3] in _CURRENCIES and pair[3:] in _CURRENCIES and pair[:3] != pair[3:]:
-            return pair
-    return None
+            out.append(pair)
+    return out
+
+
+def symbol_in_name(name: str) -> str | None:
+    """The first currency pair a file name mentions (``DAT_ASCII_EURUSD_M1_2019.csv``),
+    if any: an import puts a file into the pair its name says, and refuses one whose
+    name says another pair than the import's."""
+    found = symbols_in_name(name)
+    return found[0] if found else None

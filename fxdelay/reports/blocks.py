@@ -27,6 +27,7 @@ from fxdelay.reports.wording import (
 )
 
 if TYPE_CHECKING:  # pragma: no cover
+    from fxdelay.backtest.uncertainty import Interval
     from fxdelay.reports.publish import Results
 
 TRADING = "trading_2019"
@@ -53,11 +54,12 @@ TERMS = {
 }
 
 
-def _parse_ci(cell: str, p: float = float("nan")):
+def _parse_ci(cell: str, p: float = float("nan")) -> Interval:
     m = _CI.match(str(cell))
     if not m:
         raise ValueError(f"{cell!r} is not 'estimate [low, high]'")
-    return interval(*map(float, m.groups()), p)
+    estimate, low, high = (float(g) for g in m.groups())
+    return interval(estimate, low, high, p)
 
 
 class _Decomposition:
@@ -936,3 +938,32 @@ def pairs_table(results: Results) -> str:
         f"`docs/results/{PAIRS}/pairs.csv` (command `{timing['command']}` at commit "
         f"`{timing['commit'][:10]}`, {timing['figures']['wall_s'] / 60:.0f} min wall)."
     )
+
+
+def data_symbols(results: Results) -> str:
+    """The symbol table as the code holds it (:data:`fxdelay.data.symbols.SYMBOLS`):
+    each pair's pip, quote precision, default spread and plausible range. It reads the
+    registry, not ``results`` (the table's one home is the code; the block keeps the
+    page equal to it, and a test fails when a pair changes without publishing)."""
+    from fxdelay.data.symbols import SYMBOLS
+
+    rows = [
+        [
+            f"`{s.name}`",
+            f"{s.pip:g}",
+            str(s.decimals),
+            f"{s.spread_pips:g} pip = {s.default_spread:g}",
+            s.range_text(),
+            s.help,
+        ]
+        for s in SYMBOLS.values()
+    ]
+    header = [
+        "symbol",
+        "pip",
+        "decimals",
+        "default spread",
+        "plausible range",
+        "lows and highs since 1990",
+    ]
+    return md_table(header, rows)
