@@ -91,7 +91,9 @@ VARIANT_STUDIES: dict[str, tuple[str, int, dict[str, str]]] = {
     "Pendulum-v1-d5": ("pendulum-dida10", 100_000, {"belief (c)": "pendulum-belief-10it"}),
     # the "does not lose elsewhere" checks of issue 22 (20 iterations, beside the main run)
     "Swimmer-v5-d5": ("swimmer-dida", 200_000, {"belief (c)": "swimmer-belief-20it"}),
-    "Reacher-v5-d5": ("reacher-dida", 200_000, {"belief (c)": "reacher-belief-20it"}),
+    # Reacher's expert (trained here) was retrained and is not bit-identical to the one of
+    # reacher-dida/, so today's DIDA was rerun beside belief with the same new expert
+    "Reacher-v5-d5": ("reacher-mse-20it", 200_000, {"belief (c)": "reacher-belief-20it"}),
     "Walker2d-v5-d5": ("walker2d-dida", 200_000, {"belief (c)": "walker2d-belief-20it"}),
 }
 #: label -> folder of every variant run (they are never a task's main DIDA run)

@@ -35,11 +35,14 @@ pendulum-variant)  # LOSS on Pendulum, ITER x 10k steps (the "does not lose on P
     args=(--envs Pendulum-v1 --methods dida --seeds ${SEEDS:-0 1 2} --iterations "${ITER:-10}"
           --loss "$LOSS" ${WEIGHT:+--loss-weight $WEIGHT}) ;;
 variant)  # LOSS on ENV (Swimmer-v5, Reacher-v5, Walker2d-v5, ...), ITER x 10k steps, SEEDS:
-    # the "does not lose elsewhere" check of issue 22, beside the task's main DIDA folder
+    # the "does not lose elsewhere" check of issue 22, beside the task's main DIDA folder.
+    # REFS=fresh measures the expert references anew instead of reading the main folder's:
+    # needed where the expert was retrained (Reacher: the SAC trained here is not
+    # bit-reproducible, so today's DIDA is rerun with LOSS=mse beside the variant)
     env=${ENV:?ENV=Swimmer-v5|Reacher-v5|Walker2d-v5}
     short=$(echo "${env%-v*}" | tr '[:upper:]' '[:lower:]')
     out=$short-${LOSS:?LOSS=critic|gaussian|belief|mse}-${ITER:-20}it
-    seed_refs "$short-dida" "$env-d5" "$out"
+    [ "${REFS:-}" = fresh ] || seed_refs "$short-dida" "$env-d5" "$out"
     args=(--envs "$env" --methods dida --seeds ${SEEDS:-0 1 2} --iterations "${ITER:-20}"
           --eval-every 5 --loss "$LOSS" ${WEIGHT:+--loss-weight $WEIGHT}) ;;
 trpo)  # M-TRPO and A-TRPO (SB3-contrib defaults; RL-Zoo's on Pendulum) on ENV for STEPS
