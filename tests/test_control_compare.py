@@ -105,3 +105,17 @@ def test_variants_summary_pairs_each_variant_with_todays_dida(tmp_path: Path) ->
     assert text.startswith("**Swimmer-v5** at 200k own steps (today's DIDA 0.50 ± 0.00, 3 seeds)")
     assert "belief (c) 0.53 ± 0.06 (3 seeds), variant − today's DIDA +0.03 [" in text
     assert text.endswith("(no detectable difference, 3 paired seeds).")
+
+
+def test_delay_rows_pair_each_baseline_with_dida(tmp_path: Path) -> None:
+    steps = compare.DELAY_BUDGET
+    rows = [("dida", s, steps, steps, v) for s, v in ((0, 90.0), (1, 180.0), (2, 80.0))]
+    rows += [("a-trpo", s, steps, steps, v) for s, v in ((0, 10.0), (1, 20.0), (2, -80.0))]
+    _folder(tmp_path, "pendulum-delays", "Pendulum-v1-d10", rows, REFS)
+    got = compare.delay_rows(tmp_path)
+    assert [r["method"] for r in got] == ["DIDA", "A-TRPO"]
+    # normalised DIDA 0.9, 0.9, 0.9 and A-TRPO 0.1, 0.1, 0.1: every paired difference is 0.8
+    d = got[1]["dida_minus"]
+    assert (d["n"], d["mean"], d["std"]) == (3, pytest.approx(0.8), pytest.approx(0.0, abs=1e-12))
+    md = compare.delay_markdown(got)
+    assert "| 10 | A-TRPO | 100,000 | 3 | -16.7 ± 55.1 | 0.10 ± 0.00 | +0.80 [" in md

@@ -416,21 +416,28 @@ def delay_rows(root: Path) -> list[dict[str, Any]]:
                     "undelayed": {s: c.references[s]["undelayed"] for s in raw},
                 }
             )
+            dida = next((r for r in rows if r["delay"] == d and r["method"] == "DIDA"), None)
+            if label != "DIDA" and dida is not None:
+                rows[-1]["dida_minus"] = paired_difference(
+                    dida["normalised"], rows[-1]["normalised"]
+                )
     return rows
 
 
 def delay_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
     lines = [
         "| delay | method | own env steps | seeds | return (mean ± std) | normalised | "
-        "expert, naive | expert, undelayed | folder |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "DIDA − method, normalised, paired by seed (95 % t) | expert, naive | "
+        "expert, undelayed | folder |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         ret = list(r["returns"].values())
         m, sd = mean_std(ret)
+        diff = _fmt_diff(r["dida_minus"]) if "dida_minus" in r else ""
         lines.append(
             f"| {r['delay']} | {r['method']} | {DELAY_BUDGET:,} | {len(ret)} | "
-            f"{m:.1f} ± {sd:.1f} | {_fmt_ms(list(r['normalised'].values()))} | "
+            f"{m:.1f} ± {sd:.1f} | {_fmt_ms(list(r['normalised'].values()))} | {diff} | "
             f"{np.mean(list(r['naive'].values())):.1f} | "
             f"{np.mean(list(r['undelayed'].values())):.1f} | `{r['folder']}/` |"
         )
