@@ -161,7 +161,7 @@ def test_published_block_from_the_runs_own_files(pairs_run: Path, tmp_path: Path
         assert ("no detectable difference" in line) == (not apart)
     n = int(table["delay_cost_detectable"].sum())
     assert f"(a) is detectable from zero on {n} of 2 pairs" in block
-    assert "commit `0123456789`" in block and "10 min wall" in block
+    assert "commit `0123456789`" in block
 
 
 def test_the_pairs_grid_names_each_pairs_stages_once(pairs_store: Path, tmp_path: Path) -> None:

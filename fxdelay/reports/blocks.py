@@ -913,7 +913,8 @@ def pairs_table(results: Results) -> str:
                 "—" if pd.isna(est) else ci_text(interval(est, r[f"{k}_ci_low"], r[f"{k}_ci_high"]))
             )
         cost = interval(r.delay_cost, r.delay_cost_ci_low, r.delay_cost_ci_high, r.delay_cost_p)
-        cells += [verdict(cost), p_text(cost.p_value)]
+        # a bootstrap p-value is never 0: below its resolution it prints as a bound
+        cells += [verdict(cost), p_text(cost.p_value) if cost.p_value >= 0.001 else "< 0.001"]
         cells.append(f"{r.expert_trades_per_day:.1f} / {r.dida_trades_per_day:.1f}")
         rows.append(cells)
     head = ["pair", "trained on", "validated on", *PAIR_POLICIES.values()]
@@ -934,7 +935,7 @@ def pairs_table(results: Results) -> str:
         "pair; seed-mean policies in % of the invested amount, 95 % day-block bootstrap "
         f"intervals, (a) paired on the same days. {words}. From "
         f"`docs/results/{PAIRS}/pairs.csv` (command `{timing['command']}` at commit "
-        f"`{timing['commit'][:10]}`, {timing['figures']['wall_s'] / 60:.0f} min wall)."
+        f"`{timing['commit'][:10]}`; its time in `timing.json`)."
     )
 
 
