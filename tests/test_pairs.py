@@ -179,3 +179,14 @@ def test_the_pairs_grid_names_each_pairs_stages_once(pairs_store: Path, tmp_path
     by_pair = {s.config.market.symbol: s.config.train_years for s in stages}
     assert by_pair == {"EURUSD": (2016, 2017), "USDJPY": (2017,)}
     assert not any(tmp_path.iterdir())  # planning trains nothing
+
+
+def test_committed_eurusd_row_is_the_default_reports() -> None:
+    """The committed six-pair run's EUR-USD policies are the committed default one-pair
+    report's (``docs/results/report_2019``): the same stages, the same backtests."""
+    results = Path(__file__).resolve().parents[1] / "docs" / "results"
+    pairs = pd.read_csv(results / "pairs_2019" / "EURUSD" / "stats.csv", index_col=0)
+    default = pd.read_csv(results / "report_2019" / "stats.csv", index_col=0)
+    keys = [f"{k}_seed{s}" for k in ("expert", "naive", "dida") for s in (0, 1)]
+    cols = ["Return [%]", "Trades per Day", "# Trades", "Costs [%]"]
+    pd.testing.assert_frame_equal(pairs.loc[keys, cols], default.loc[keys, cols])
