@@ -45,7 +45,6 @@ KINDS = (
     ("dfqi", "delayed FQI"),
 )
 COST = "delay_cost"  # term (a) of fxdelay.backtest.compare.TERMS
-IMPORT = "fxdelay data import --symbol {symbol} FILE..."
 
 
 @dataclass(frozen=True)
@@ -88,8 +87,8 @@ def pair_config(
     have = years_text(sorted(stored))
     if not stored:
         raise ConfigError(
-            f"the store holds no {symbol} bars: import them first "
-            f"(`{IMPORT.format(symbol=symbol)}`)"
+            f"the store holds no {symbol} bars: import them first (`fxdelay data import "
+            f"FILE...`; files whose names do not carry the pair need `--symbol {symbol}`)"
         )
     for what, y in (("test", year), ("validation", base.validation_year)):
         if y not in stored:
