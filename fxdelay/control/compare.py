@@ -96,11 +96,16 @@ VARIANT_STUDIES: dict[str, tuple[str, int, dict[str, str]]] = {
     "Reacher-v5-d5": ("reacher-mse-20it", 200_000, {"belief (c)": "reacher-belief-20it"}),
     "Walker2d-v5-d5": ("walker2d-dida", 200_000, {"belief (c)": "walker2d-belief-20it"}),
 }
-#: label -> folder of every variant run (they are never a task's main DIDA run)
+#: label -> folder of every variant run (they are never a task's main DIDA run), and of
+#: today's DIDA rerun beside them where a study's base is not the main run
 VARIANTS: dict[str, str] = {
     f"{label}, {task.split('-')[0]}": folder
     for task, (_, _, vs) in VARIANT_STUDIES.items()
     for label, folder in vs.items()
+} | {
+    f"mse rerun beside the variants (retrained expert), {task.split('-')[0]}": base
+    for task, (base, _, _) in VARIANT_STUDIES.items()
+    if base != MAIN_DIDA[task.rsplit("-d", 1)[0]]
 }
 
 
