@@ -188,3 +188,16 @@ def test_fast_expert_matches_sb3_predict() -> None:
     obs = np.random.default_rng(0).normal(size=(13, 3)).astype(np.float32)
     slow = expert.model.predict(obs, deterministic=True)[0]
     assert np.allclose(expert.predict_batch(obs), slow, atol=1e-6)
+
+
+def test_task_default_imitation_step() -> None:
+    """HalfCheetah's default is the belief variant (issue 22's rule); every other task keeps
+    the paper's MSE, and an explicit loss (``--loss mse``) wins over the task's default."""
+    from fxdelay.control.dida import TASK_LOSS
+
+    assert TASK_LOSS == {"HalfCheetah": "belief"}
+    assert DIDAConfig.for_task("HalfCheetah-v5").loss == "belief"
+    assert DIDAConfig.for_task("HalfCheetah-v5", loss="mse").loss == "mse"
+    assert DIDAConfig.for_task("HalfCheetah-v5", loss=None).loss == "belief"
+    for env_id in ("Pendulum-v1", "Walker2d-v5", "Swimmer-v5", "Reacher-v5"):
+        assert DIDAConfig.for_task(env_id).loss is None

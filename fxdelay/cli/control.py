@@ -116,7 +116,8 @@ def _dida_args(p: argparse.ArgumentParser) -> None:
         choices=("mse", "critic", "gaussian", "belief"),
         help="imitation step: mse (the paper's), critic (MSE - weight * the expert critic's "
         "normalised Q at the true state), gaussian (KL to the expert's SAC Gaussian), belief "
-        "(an auxiliary prediction of the true state, fed to the actor) (default mse)",
+        "(an auxiliary prediction of the true state, fed to the actor) (default: belief on "
+        "HalfCheetah, where it beat mse beyond noise; mse, the paper's, elsewhere)",
     )
     g.add_argument(
         "--loss-weight",

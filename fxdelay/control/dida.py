@@ -49,6 +49,13 @@ MUJOCO_ARCH = (100, 100, 100, 10)
 #: benchmarks/bench_control.py and docs/control.md); batches of 512+ trained worse.
 FAST_BATCH, FAST_LR = 256, 4e-3
 
+#: The imitation step per task family where the default is not the paper's MSE (the one
+#: place :meth:`DIDAConfig.for_task` reads it). A variant enters only when it beat the
+#: paper's DIDA beyond noise on that task and showed no loss on Pendulum, Swimmer and
+#: Reacher (issue 22; the evidence is docs/control.md's variants block). ``--loss mse``
+#: still gives the paper's DIDA everywhere.
+TASK_LOSS: dict[str, str] = {"HalfCheetah": "belief"}
+
 
 @dataclass(frozen=True)
 class DIDAConfig:
@@ -72,8 +79,9 @@ class DIDAConfig:
     :param eval_episodes: test episodes per score (on held-out reset seeds).
     :param eval_every: score every this many iterations (and always the last one).
     :param loss: the imitation step, a name of :data:`fxdelay.control.imitation.IMITATIONS`
-        (default ``"mse"``, ``"cross_entropy"`` on Discrete actions: the paper's); the
-        variants ``"critic"``, ``"gaussian"`` and ``"belief"`` are described there.
+        (``None``: ``"mse"``, ``"cross_entropy"`` on Discrete actions, the paper's;
+        :meth:`for_task` sets :data:`TASK_LOSS`'s choice); the variants ``"critic"``,
+        ``"gaussian"`` and ``"belief"`` are described there.
     :param loss_weight: the variant's weight (critic term, KL scale, belief MSE; ``None``:
         the variant's default).
     :param fit: ``"sgd"`` (Adam on minibatches, the paper's) or ``"lstsq"`` (the exact MSE
@@ -132,7 +140,8 @@ class DIDAConfig:
 
     @classmethod
     def for_task(cls, env_id: str, **changes: Any) -> DIDAConfig:
-        """The paper's values for ``env_id`` (iterations, network), then ``changes``.
+        """The paper's values for ``env_id`` (iterations, network), the task's imitation
+        step from :data:`TASK_LOSS` (else the paper's), then ``changes``.
 
         ``None`` values in ``changes`` are ignored, so optional CLI options pass straight in.
         """
@@ -140,6 +149,7 @@ class DIDAConfig:
             "iterations": 400 if is_mujoco(env_id) else 245,
             "net_arch": MUJOCO_ARCH if is_mujoco(env_id) else PENDULUM_ARCH,
             "n_envs": 10 if is_mujoco(env_id) else 50,
+            "loss": TASK_LOSS.get(env_id.split("-v")[0]),
         }
         base.update({k: v for k, v in changes.items() if v is not None})
         return cls(**base)
