@@ -24,8 +24,11 @@ halfcheetah-dida|walker2d-dida|swimmer-dida|reacher-dida)  # 3 seeds x 50 it. x 
     halfcheetah-dida) env=HalfCheetah-v5 ;; walker2d-dida) env=Walker2d-v5 ;;
     swimmer-dida) env=Swimmer-v5 ;; reacher-dida) env=Reacher-v5 ;;
     esac
-    # ITER=20 (200k steps) for Swimmer and Reacher: what fitted after HalfCheetah/Walker2d
-    args=(--envs "$env" --methods dida --seeds 0 1 2 --iterations "${ITER:-50}" --eval-every 5) ;;
+    # ITER=20 (200k steps) for Swimmer and Reacher: what fitted after HalfCheetah/Walker2d.
+    # These ran with the paper's MSE; HalfCheetah's default is belief since issue 22, so
+    # LOSS=mse repeats them there (into a new folder: the old trials record loss null)
+    args=(--envs "$env" --methods dida --seeds 0 1 2 --iterations "${ITER:-50}" --eval-every 5
+          ${LOSS:+--loss $LOSS}) ;;
 halfcheetah-dida-1m)  # seed 0 of halfcheetah-dida extended from 500k to 1M steps
     src=reports/scale/halfcheetah-dida/trials/HalfCheetah-v5-d5
     dst=reports/scale/halfcheetah-dida-1m/trials/HalfCheetah-v5-d5
