@@ -188,10 +188,10 @@ def _load(
         return None, 0.0
     state = read_json(state_path)
     if config.name.endswith("sac"):
-        from stable_baselines3 import SAC as cls
+        from stable_baselines3 import SAC as algo
     else:
-        from sb3_contrib import TRPO as cls
-    model = load_sb3(cls, folder / "model.zip", env=env, device="cpu")
+        from sb3_contrib import TRPO as algo  # type: ignore[assignment]  # one SB3 class or the other
+    model = load_sb3(algo, folder / "model.zip", env=env, device="cpu")
     if int(model.num_timesteps) != int(state["num_timesteps"]):
         return None, 0.0  # the model and its curve come from different saves: start over
     if getattr(model, "replay_buffer", None) is not None:

@@ -164,7 +164,7 @@ def evaluate(
     while alive.any():
         idx = np.flatnonzero(alive)
         actions = policy(obs_arr[idx])
-        for j, i in enumerate(idx):
+        for j, i in enumerate(idx.tolist()):
             o, r, term, trunc, info = envs[i].step(actions[j])
             returns[i] += float(info.get("undelayed_reward", r))
             obs_arr[i] = o

@@ -249,7 +249,7 @@ class SweepConfig:
         out: list[TrialSpec] = []
         for task in self.tasks:
             spec = self.expert or default_expert_spec(task.env_id)
-            common = {
+            common: dict[str, Any] = {
                 "task": task,
                 "expert": spec,
                 "eval_episodes": self.eval_episodes,

@@ -169,10 +169,10 @@ def load_expert(
                 f"train one with `fxdelay control expert train --env {env_id}`"
             )
         if spec.algo == "sac":
-            from stable_baselines3 import SAC as cls
+            from stable_baselines3 import SAC as algo
         else:
-            from sb3_contrib import TQC as cls
-        model = load_sb3(cls, zip_path, custom, device="cpu")
+            from sb3_contrib import TQC as algo  # type: ignore[assignment]  # one SB3 class or the other
+        model = load_sb3(algo, zip_path, custom, device="cpu")
         steps = zoo_training_steps(cfg) if cfg.exists() else 0
         return Expert.from_sb3(model, training_steps=steps, source=str(zip_path))
     if spec.kind == "trained":

@@ -149,6 +149,7 @@ class GaussianImitation(Imitation):
         self.actor = _sb3_model(expert, self.name, "actor").actor
         if not getattr(self.actor, "squash_output", True) or getattr(self.actor, "use_sde", False):
             raise ConfigError("DIDA loss 'gaussian' needs a SAC expert without gSDE")
+        assert action_space.shape is not None
         n = int(np.prod(action_space.shape))
         self.extra_dim = 2 * n  # the expert's pre-tanh mean, then its log-std
         self.extra_out = n  # the imitator's log-std

@@ -4,26 +4,28 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np  # noqa: E402
+from numpy.typing import ArrayLike  # noqa: E402
 
 from fxdelay.common.figures import finish  # noqa: E402
 
 Curve = tuple[Sequence[float], Sequence[Sequence[float]]]  # (x grid, scores per seed)
 
 
-def _std(values: np.ndarray, axis: int | None = None) -> np.ndarray:
+def _std(values: ArrayLike, axis: int | None = None) -> np.ndarray:
     """Standard deviation over seeds, ddof = 1 (zero for a single seed)."""
     v = np.asarray(values, dtype=float)
     n = v.shape[axis] if axis is not None else v.size
     return v.std(axis=axis, ddof=1) if n > 1 else np.zeros_like(v.mean(axis=axis))
 
 
-def _band(ax: plt.Axes, x: np.ndarray, ys: np.ndarray, label: str, **kw: object) -> None:
+def _band(ax: plt.Axes, x: np.ndarray, ys: np.ndarray, label: str, **kw: Any) -> None:
     mean, std = ys.mean(0), _std(ys, 0)
     (line,) = ax.plot(x, mean, label=label, **kw)
     ax.fill_between(x, mean - std, mean + std, color=line.get_color(), alpha=0.2)

@@ -49,6 +49,7 @@ def encode_actions(space: spaces.Space, actions: np.ndarray) -> np.ndarray:
         idx = actions.astype(np.int64) - int(space.start)
         onehot = np.eye(n, dtype=np.float32)[idx]
         return onehot.reshape(*onehot.shape[:-2], -1)
+    assert space.shape is not None  # a Box: every non-discrete action space here
     k_shape = actions.shape[: actions.ndim - len(space.shape)]
     return actions.reshape(*k_shape[:-1], -1).astype(np.float32)
 
@@ -57,6 +58,7 @@ def _zero_action(space: spaces.Space) -> Any:
     """A neutral placeholder action (zero, or the first discrete action) for padding."""
     if isinstance(space, spaces.Discrete):
         return np.int64(space.start)
+    assert isinstance(space, spaces.Box)
     return np.clip(np.zeros(space.shape, dtype=space.dtype), space.low, space.high)
 
 
@@ -138,6 +140,7 @@ class DelayWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         k = self.n_pending
         a = self._act_space
         if self.obs_format == "dict":
+            act: spaces.Space
             if isinstance(a, spaces.Discrete):
                 act = spaces.MultiDiscrete(np.full(k, a.n), start=np.full(k, a.start))
             else:
@@ -226,7 +229,7 @@ class DelayWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         # pad the histories as if the env had sat at s_0 under a zero action, earning nothing
         for _ in range(self.base_delay + 1):
             self._states.append(s0)
-        self._inflight: deque[float] = deque([0.0] * self.base_delay)
+        self._inflight = deque([0.0] * self.base_delay)
         zero = _zero_action(self._act_space)
         for _ in range(self.n_pending):
             self._actions.append(zero)
