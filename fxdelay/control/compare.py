@@ -56,8 +56,8 @@ COMPARISON: dict[str, dict[str, tuple[str, str]]] = {
     "Walker2d-v5-d5": {
         "DIDA": ("walker2d-dida", "dida"),
         "A-SAC": ("asac-Walker2d-v5-50000", "a-sac"),
-        "A-TRPO": ("trpo-Walker2d-v5-100000", "a-trpo"),
-        "M-TRPO": ("trpo-Walker2d-v5-100000", "m-trpo"),
+        "A-TRPO": ("trpo-Walker2d-v5-200000", "a-trpo"),
+        "M-TRPO": ("trpo-Walker2d-v5-200000", "m-trpo"),
     },
     "Swimmer-v5-d5": {
         "DIDA": ("swimmer-dida", "dida"),
