@@ -119,3 +119,24 @@ def test_delay_rows_pair_each_baseline_with_dida(tmp_path: Path) -> None:
     assert (d["n"], d["mean"], d["std"]) == (3, pytest.approx(0.8), pytest.approx(0.0, abs=1e-12))
     md = compare.delay_markdown(got)
     assert "| 10 | A-TRPO | 100,000 | 3 | -16.7 ± 55.1 | 0.10 ± 0.00 | +0.80 [" in md
+
+
+def test_delay_rows_read_each_method_at_its_own_budget(tmp_path: Path) -> None:
+    """A-SAC converges by ~20k steps on Pendulum and its sweep ran to 20k: its row is read
+    there (and says so), DIDA's at 100k, paired by seed."""
+    dida = compare.DELAY_BUDGETS["DIDA"]
+    asac = compare.DELAY_BUDGETS["A-SAC"]
+    assert (dida, asac) == (100_000, 20_000)
+    rows = [("dida", s, dida, dida, v) for s, v in ((0, 90.0), (1, 180.0), (2, 80.0))]
+    _folder(tmp_path, "pendulum-delays", "Pendulum-v1-d2", rows, REFS)
+    # A-SAC has a later point too (40k), which the table must not read
+    asac_rows = [("a-sac", s, asac, asac, v) for s, v in ((0, 50.0), (1, 100.0), (2, 0.0))]
+    asac_rows += [("a-sac", s, 40_000, 40_000, 0.0) for s in range(3)]
+    _folder(tmp_path, "pendulum-delays-asac", "Pendulum-v1-d2", asac_rows, REFS)
+    got = compare.delay_rows(tmp_path)
+    assert [(r["method"], r["steps"]) for r in got] == [("DIDA", dida), ("A-SAC", asac)]
+    # normalised DIDA 0.9 each, A-SAC 0.5 each: every paired difference is 0.4
+    assert got[1]["dida_minus"]["mean"] == pytest.approx(0.4)
+    md = compare.delay_markdown(got)
+    assert "| 2 | A-SAC | 20,000 | 3 | 50.0 ± 50.0 | 0.50 ± 0.00 | +0.40 [" in md
+    assert "| 2 | DIDA | 100,000 | 3 |" in md

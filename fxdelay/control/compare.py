@@ -109,20 +109,32 @@ VARIANTS: dict[str, str] = {
 }
 
 
-#: The Pendulum delay sweep: delay -> method -> (folder, method); every method read at
-#: :data:`DELAY_BUDGET` own steps (delay 5 comes from the main Pendulum folders).
+#: The Pendulum delay sweep: each method's return at its own fixed budget of own steps,
+#: with fixed hyper-parameters at every delay (the paper's figure). DIDA and the TRPO
+#: baselines are read at 100k; A-SAC, which converges by about 20k steps on Pendulum, at
+#: 20k (its sweep ran to 20k). Delay 5 comes from the main Pendulum folders.
 DELAY_BUDGET = 100_000
+DELAY_BUDGETS: dict[str, int] = {
+    "DIDA": DELAY_BUDGET,
+    "A-TRPO": DELAY_BUDGET,
+    "M-TRPO": DELAY_BUDGET,
+    "A-SAC": 20_000,
+}
 DELAY_SWEEP_DELAYS: tuple[int, ...] = (0, 2, 5, 10, 15)
 
 
 def delay_sources(delay: int) -> dict[str, tuple[str, str]]:
+    """Method label -> (folder, method) of the delay-``delay`` trials."""
     if delay == 5:
         return {
             "DIDA": ("pendulum-dida10", "dida"),
             "A-TRPO": ("trpo-Pendulum-v1-100000", "a-trpo"),
             "M-TRPO": ("trpo-Pendulum-v1-100000", "m-trpo"),
+            "A-SAC": ("pendulum-dida", "a-sac"),
         }
-    return {m: ("pendulum-delays", m.lower()) for m in ("DIDA", "A-TRPO", "M-TRPO")}
+    return {m: ("pendulum-delays", m.lower()) for m in ("DIDA", "A-TRPO", "M-TRPO")} | {
+        "A-SAC": ("pendulum-delays-asac", "a-sac")
+    }
 
 
 @dataclass(frozen=True)
@@ -398,8 +410,8 @@ def variants_summary(rows: Sequence[Mapping[str, Any]]) -> str:
 
 
 def delay_rows(root: Path) -> list[dict[str, Any]]:
-    """Per delay and method: the return at :data:`DELAY_BUDGET` own steps, per seed, and
-    the references (undelayed, naive) of the same seeds."""
+    """Per delay and method: the return at the method's :data:`DELAY_BUDGETS` own steps,
+    per seed, and the references (undelayed, naive) of the same seeds."""
     rows = []
     for d in DELAY_SWEEP_DELAYS:
         task = f"Pendulum-v1-d{d}"
@@ -407,7 +419,8 @@ def delay_rows(root: Path) -> list[dict[str, Any]]:
             c = read_curves(root, folder, task, method)
             if c is None:
                 continue
-            raw = {s: v[DELAY_BUDGET] for s, v in c.scores.items() if DELAY_BUDGET in v}
+            budget = DELAY_BUDGETS[label]
+            raw = {s: v[budget] for s, v in c.scores.items() if budget in v}
             if not raw:
                 continue
             rows.append(
@@ -415,8 +428,9 @@ def delay_rows(root: Path) -> list[dict[str, Any]]:
                     "delay": d,
                     "method": label,
                     "folder": folder,
+                    "steps": budget,
                     "returns": raw,
-                    "normalised": c.at(DELAY_BUDGET),
+                    "normalised": c.at(budget),
                     "naive": {s: c.references[s]["naive"] for s in raw},
                     "undelayed": {s: c.references[s]["undelayed"] for s in raw},
                 }
@@ -432,7 +446,8 @@ def delay_rows(root: Path) -> list[dict[str, Any]]:
 def delay_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
     lines = [
         "| delay | method | own env steps | seeds | return (mean ± std) | normalised | "
-        "DIDA − method, normalised, paired by seed (95 % t) | expert, naive | "
+        "DIDA − method, normalised, paired by seed, each at its row's budget (95 % t) | "
+        "expert, naive | "
         "expert, undelayed | folder |",
         "|---|---|---|---|---|---|---|---|---|---|",
     ]
@@ -441,7 +456,7 @@ def delay_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
         m, sd = mean_std(ret)
         diff = _fmt_diff(r["dida_minus"]) if "dida_minus" in r else ""
         lines.append(
-            f"| {r['delay']} | {r['method']} | {DELAY_BUDGET:,} | {len(ret)} | "
+            f"| {r['delay']} | {r['method']} | {r['steps']:,} | {len(ret)} | "
             f"{m:.1f} ± {sd:.1f} | {_fmt_ms(list(r['normalised'].values()))} | {diff} | "
             f"{np.mean(list(r['naive'].values())):.1f} | "
             f"{np.mean(list(r['undelayed'].values())):.1f} | `{r['folder']}/` |"
@@ -467,7 +482,7 @@ def plot_delays(rows: Sequence[Mapping[str, Any]], path: Path) -> Path:
             yerr=[0 if math.isnan(s) else s for _, s in ms],
             marker="o",
             capsize=3,
-            label=f"{label} ({DELAY_BUDGET:,} own steps)",
+            label=f"{label} ({DELAY_BUDGETS[label]:,} own steps)",
         )
     ref = {}
     for r in rows:

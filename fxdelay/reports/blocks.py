@@ -428,7 +428,8 @@ def control_comparison(results: Results) -> str:
 
 
 def control_delays(results: Results) -> str:
-    """The Pendulum delay sweep at a fixed budget (:func:`fxdelay.control.compare.delay_rows`)."""
+    """The Pendulum delay sweep, each method at its fixed budget
+    (:func:`fxdelay.control.compare.delay_rows`)."""
     from fxdelay.control import compare
 
     return compare.delay_markdown(compare.delay_rows(results.root / "control"))
