@@ -12,11 +12,12 @@ cd "$(dirname "$0")/../../.."
 export PYTHONPATH=$PWD OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 OMP_WAIT_POLICY=passive
 PY=${PY:-/work/main/.venv/bin/python}
 mkdir -p reports/ctrl/logs
-what=${1:?usage: run_ctrl.sh pendulum-dida10|hc-variant|pendulum-variant|variant|trpo|pendulum-delays}
+what=${1:?usage: run_ctrl.sh pendulum-dida10|hc-variant|pendulum-variant|variant|trpo|pendulum-delays|pendulum-delays-asac}
 seed_refs() {  # reuse the committed reference (expert) trials of a task: same spec, same seeds
     local src=docs/results/control/$1/trials/$2/expert dst=reports/ctrl/$3/trials/$2
     [ -d "$src" ] && mkdir -p "$dst" && cp -rn "$src" "$dst/" || true
 }
+runner=(--runner sequential)  # one trial at a time unless a case says otherwise
 case "$what" in
 pendulum-dida10)  # issue 13's 5 seeds (read back from the committed trials) + seeds 5-9
     out=pendulum-dida10
@@ -68,8 +69,14 @@ pendulum-delays)  # final return vs delay: DIDA (ITER x 10k) and the TRPO baseli
           --seeds ${SEEDS:-0 1 2} --iterations "${ITER:-10}" --eval-every 5
           --baseline-steps "${STEPS:-100000}" --baseline-eval-every "${EVAL:-20000}"
           --baseline-checkpoint-every "${EVAL:-20000}") ;;
+pendulum-delays-asac)  # A-SAC in the delay sweep (converged by ~20k on Pendulum), parallel trials
+    out=pendulum-delays-asac
+    runner=(--runner ray --num-cpus "${CPUS:-2}")
+    args=(--envs Pendulum-v1 --delays ${DELAYS:-0 2 10 15} --methods a-sac --seeds ${SEEDS:-0 1 2}
+          --baseline-steps "${STEPS:-20000}" --baseline-eval-every 5000
+          --baseline-checkpoint-every 5000) ;;
 *) echo "unknown run $what" >&2; exit 2 ;;
 esac
 git rev-parse HEAD > "reports/ctrl/$out.commit" 2>/dev/null || true
-exec nice -n 19 "$PY" -m fxdelay control sweep --runner sequential --out "reports/ctrl/$out" \
+exec nice -n 19 "$PY" -m fxdelay control sweep "${runner[@]}" --out "reports/ctrl/$out" \
     --eval-episodes 10 "${args[@]}" >>"reports/ctrl/logs/$out.log" 2>&1
