@@ -12,6 +12,7 @@ from fxdelay.pipeline import Pipeline, RunConfig
 from fxdelay.reports import write_year_report
 from fxdelay.studies import YearRequest, year_report
 from fxdelay.studies.spreads import MODES
+from fxdelay.studies.year import check_test_year
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -82,10 +83,7 @@ def _backtest(a: argparse.Namespace) -> int:
     cfg = run_config_from_args(a)
     if a.symbols is not None:
         return _pairs(a, cfg, started)
-    if a.year == cfg.validation_year:
-        raise ConfigError(
-            f"{a.year} is the validation year; choose a test year the models did not select on"
-        )
+    check_test_year(cfg, a.year)
     if a.spreads is not None:
         bad = [x for x in a.spreads if not x >= 0]
         if bad:

@@ -118,11 +118,9 @@ def plan_pairs(base: Pipeline, request: PairsRequest) -> dict[str, Pipeline]:
     """One stage cache per pair (the same store and models as ``base``, its progress
     lines tagged with the pair), every pair checked first: a bad one is refused before
     anything is trained."""
-    if request.year == base.config.validation_year:
-        raise ConfigError(
-            f"{request.year} is the validation year; choose a test year the models did not "
-            "select on"
-        )
+    from fxdelay.studies.year import check_test_year
+
+    check_test_year(base.config, request.year)
     out = {}
     for symbol in request.symbols:
         stored = available_years(symbol, data_dir=base.data_dir)

@@ -22,6 +22,7 @@ import pandas as pd
 from fxdelay.backtest.compare import YearComparison, compare_year
 from fxdelay.backtest.engine import BacktestResult, run_backtest
 from fxdelay.backtest.policies import reference_actions
+from fxdelay.common.errors import ConfigError
 from fxdelay.learning.dida_run import DIDARun
 from fxdelay.learning.expert import Expert
 from fxdelay.market.market import Market
@@ -66,6 +67,15 @@ class YearResults:
 
     def stats_table(self) -> pd.DataFrame:
         return pd.DataFrame({k: r.stats for k, r in self.results.items()}).T
+
+
+def check_test_year(config: RunConfig, year: int) -> None:
+    """Refuse to report on the validation year: the iteration kept was chosen on it, so
+    its returns would flatter the policies (one sentence, for one pair or several)."""
+    if year == config.validation_year:
+        raise ConfigError(
+            f"{year} is the validation year; choose a test year the models did not select on"
+        )
 
 
 def evaluate_year(cache: Pipeline, year: int, extra: Sequence[PolicySource] = ()) -> YearResults:
