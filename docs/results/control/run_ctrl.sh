@@ -12,7 +12,7 @@ cd "$(dirname "$0")/../../.."
 export PYTHONPATH=$PWD OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 OMP_WAIT_POLICY=passive
 PY=${PY:-/work/main/.venv/bin/python}
 mkdir -p reports/ctrl/logs
-what=${1:?usage: run_ctrl.sh pendulum-dida10|hc-variant|pendulum-variant|variant|trpo|pendulum-delays|pendulum-delays-asac}
+what=${1:?usage: run_ctrl.sh pendulum-dida10|hc-variant|pendulum-variant|variant|trpo|pendulum-delays|pendulum-delays-asac|sac}
 seed_refs() {  # reuse the committed reference (expert) trials of a task: same spec, same seeds
     local src=docs/results/control/$1/trials/$2/expert dst=reports/ctrl/$3/trials/$2
     [ -d "$src" ] && mkdir -p "$dst" && cp -rn "$src" "$dst/" || true
@@ -75,6 +75,16 @@ pendulum-delays-asac)  # A-SAC in the delay sweep (converged by ~20k on Pendulum
     args=(--envs Pendulum-v1 --delays ${DELAYS:-0 2 10 15} --methods a-sac --seeds ${SEEDS:-0 1 2}
           --baseline-steps "${STEPS:-20000}" --baseline-eval-every 5000
           --baseline-checkpoint-every 5000) ;;
+sac)  # METHOD=m-sac|a-sac (SB3 defaults, one thread) on ENV for STEPS, one folder per method so
+    # that M-SAC and A-SAC run as two processes side by side (issue 21's 200k SAC rows)
+    env=${ENV:-HalfCheetah-v5}
+    method=${METHOD:?METHOD=m-sac|a-sac}
+    out=${method//-/}-$env-${STEPS:-200000}
+    short=$(echo "${env%-v*}" | tr '[:upper:]' '[:lower:]')
+    seed_refs "$short-dida" "$env-d5" "$out"
+    args=(--envs "$env" --methods "$method" --seeds ${SEEDS:-0 1 2}
+          --baseline-steps "${STEPS:-200000}" --baseline-eval-every "${EVAL:-10000}"
+          --baseline-checkpoint-every "${EVAL:-10000}") ;;
 *) echo "unknown run $what" >&2; exit 2 ;;
 esac
 git rev-parse HEAD > "reports/ctrl/$out.commit" 2>/dev/null || true
