@@ -12,7 +12,7 @@ cd "$(dirname "$0")/../../.."
 export PYTHONPATH=$PWD OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 OMP_WAIT_POLICY=passive
 PY=${PY:-/work/main/.venv/bin/python}
 mkdir -p reports/ctrl/logs
-what=${1:?usage: run_ctrl.sh pendulum-dida10|hc-variant|pendulum-variant|variant|trpo|pendulum-delays|pendulum-delays-asac|sac}
+what=${1:?usage: run_ctrl.sh pendulum-dida10|hc-variant|pendulum-variant|variant|trpo|pendulum-delays|pendulum-delays-asac|pendulum-delays-msac|sac}
 seed_refs() {  # reuse the committed reference (expert) trials of a task: same spec, same seeds
     local src=docs/results/control/$1/trials/$2/expert dst=reports/ctrl/$3/trials/$2
     [ -d "$src" ] && mkdir -p "$dst" && cp -rn "$src" "$dst/" || true
@@ -69,10 +69,12 @@ pendulum-delays)  # final return vs delay: DIDA (ITER x 10k) and the TRPO baseli
           --seeds ${SEEDS:-0 1 2} --iterations "${ITER:-10}" --eval-every 5
           --baseline-steps "${STEPS:-100000}" --baseline-eval-every "${EVAL:-20000}"
           --baseline-checkpoint-every "${EVAL:-20000}") ;;
-pendulum-delays-asac)  # A-SAC in the delay sweep (converged by ~20k on Pendulum), parallel trials
-    out=pendulum-delays-asac
-    runner=(--runner ray --num-cpus "${CPUS:-2}")
-    args=(--envs Pendulum-v1 --delays ${DELAYS:-0 2 10 15} --methods a-sac --seeds ${SEEDS:-0 1 2}
+pendulum-delays-asac|pendulum-delays-msac)  # A-SAC / M-SAC in the delay sweep (A-SAC converges by
+    # ~20k on Pendulum; M-SAC gets the same fixed budget), parallel trials unless RUNNER=sequential
+    method=${what#pendulum-delays-}; method=${method:0:1}-sac
+    out=$what
+    [ "${RUNNER:-ray}" = sequential ] || runner=(--runner ray --num-cpus "${CPUS:-2}")
+    args=(--envs Pendulum-v1 --delays ${DELAYS:-0 2 10 15} --methods "$method" --seeds ${SEEDS:-0 1 2}
           --baseline-steps "${STEPS:-20000}" --baseline-eval-every 5000
           --baseline-checkpoint-every 5000) ;;
 sac)  # METHOD=m-sac|a-sac (SB3 defaults, one thread) on ENV for STEPS, one folder per method so
