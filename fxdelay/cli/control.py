@@ -113,16 +113,18 @@ def _dida_args(p: argparse.ArgumentParser) -> None:
     )
     g.add_argument(
         "--loss",
-        choices=("mse", "critic", "gaussian", "belief"),
+        choices=("mse", "critic", "gaussian", "belief", "rollout"),
         help="imitation step: mse (the paper's), critic (MSE - weight * the expert critic's "
         "normalised Q at the true state), gaussian (KL to the expert's SAC Gaussian), belief "
-        "(an auxiliary prediction of the true state, fed to the actor) (default: belief on "
-        "HalfCheetah, where it beat mse beyond noise; mse, the paper's, elsewhere)",
+        "(an auxiliary prediction of the true state, fed to the actor), rollout (a one-step "
+        "model rolled along the pending actions, fitted to every true intermediate state; "
+        "the actor reads its last prediction) (default: belief on HalfCheetah, where it beat "
+        "mse beyond noise; mse, the paper's, elsewhere)",
     )
     g.add_argument(
         "--loss-weight",
         type=float,
-        help="weight of the variant's term (default: critic 2.5, gaussian 1, belief 1)",
+        help="weight of the variant's term (default: critic 2.5, gaussian 1, belief 1, rollout 1)",
     )
 
 

@@ -81,7 +81,7 @@ class DIDAConfig:
     :param loss: the imitation step, a name of :data:`fxdelay.control.imitation.IMITATIONS`
         (``None``: ``"mse"``, ``"cross_entropy"`` on Discrete actions, the paper's;
         :meth:`for_task` sets :data:`TASK_LOSS`'s choice); the variants ``"critic"``,
-        ``"gaussian"`` and ``"belief"`` are described there.
+        ``"gaussian"``, ``"belief"`` and ``"rollout"`` are described there.
     :param loss_weight: the variant's weight (critic term, KL scale, belief MSE; ``None``:
         the variant's default).
     :param fit: ``"sgd"`` (Adam on minibatches, the paper's) or ``"lstsq"`` (the exact MSE
@@ -477,7 +477,7 @@ class DIDA:
                     shape1 = shape1 or (-1, *([1] * (actions.ndim - 1)))
                     use_expert = self.rng.random(n) < beta
                     actions = np.where(use_expert.reshape(shape1), labels, actions)
-            extras = self.imitation.extras(true[:take])
+            extras = self.imitation.extras(true[:take], self.envs[:take])
             if extras is None:
                 self.buffer.add(self._obs[:take], labels[:take])
             else:

@@ -17,6 +17,14 @@ agent cannot know about the true current state; on tasks with saturated torques
 - ``"belief"``: an auxiliary belief network predicts the true current state ``s_t`` from
   ``x`` (MSE in the delayed state's standardised units, ``weight`` times), and the
   imitator acts on ``x`` and that prediction (VDPO's auxiliary reconstruction).
+- ``"rollout"``: the belief as a learned one-step model rolled along the pending actions:
+  from the delayed state ``s_{t-d}`` it predicts ``s_{t-d+1}, ..., s_t`` one step at a
+  time, each step the same network of (state, pending action), and every intermediate
+  prediction is fitted to the true intermediate state (VDPO's multi-step reconstruction);
+  the actor reads ``x`` and the last prediction. The MuJoCo tasks are deterministic given
+  the observed state, so ``x`` determines ``s_t``: what the imitator "averages over" is
+  its own error in composing ``d`` steps of dynamics with the expert, and a shared
+  one-step model has an easier function to learn and ``d`` times the supervision.
 
 Each variant is one :class:`Imitation` subclass plus one line in :data:`IMITATIONS`, the
 one registry of loss names (``DIDAConfig.loss``).
@@ -24,6 +32,7 @@ one registry of loss names (``DIDAConfig.loss``).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any, ClassVar
 
 import numpy as np
@@ -33,6 +42,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from fxdelay.common.errors import ConfigError
+from fxdelay.control.wrappers import DelayWrapper
 
 #: SB3's clipping of SAC's log-std (``stable_baselines3.sac.policies``).
 LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0
@@ -94,8 +104,13 @@ class Imitation:
         if self.stores_true_state:
             self.extra_dim = self.state_dim
 
-    def extras(self, true_states: np.ndarray) -> np.ndarray | None:
-        """Extra label columns for a batch of true current states (None: nothing extra)."""
+    def extras(
+        self, true_states: np.ndarray, envs: Sequence[DelayWrapper] = ()
+    ) -> np.ndarray | None:
+        """Extra label columns for a batch of true current states (None: nothing extra).
+
+        ``envs`` are the delayed environments the rows came from, in the same order, read
+        at collection time only (never when the policy acts)."""
         if not self.stores_true_state:
             return None
         return np.asarray(true_states, dtype=np.float32).reshape(len(true_states), -1)
@@ -154,7 +169,7 @@ class GaussianImitation(Imitation):
         self.extra_dim = 2 * n  # the expert's pre-tanh mean, then its log-std
         self.extra_out = n  # the imitator's log-std
 
-    def extras(self, true_states: np.ndarray) -> np.ndarray:
+    def extras(self, true_states: np.ndarray, envs: Sequence[DelayWrapper] = ()) -> np.ndarray:
         with torch.inference_mode():
             obs = torch.as_tensor(np.asarray(true_states, dtype=np.float32))
             mean, log_std, _ = self.actor.get_action_dist_params(obs)
@@ -216,6 +231,97 @@ class BeliefImitation(Imitation):
         return self.loss_fn(a, y) + self.weight * F.mse_loss(h[:, n:], target)
 
 
+class RolloutNet(nn.Module):
+    """A one-step model ``s' = s + g(s, a)`` rolled from the delayed state along the pending
+    actions of ``z`` (all in standardised units), and an actor on ``z`` and the last
+    prediction. Outputs ``[action (out_dim), s_hat_1, ..., s_hat_K]``, oldest first.
+
+    The k-th prediction reads only the delayed state and the first k pending actions
+    (causal by construction; tested), and nothing but ``z`` at act time.
+    """
+
+    def __init__(
+        self,
+        in_dim: int,
+        out_dim: int,
+        state_dim: int,
+        n_pending: int,
+        net_arch: tuple[int, ...],
+        activation: str,
+        model_arch: tuple[int, ...] = (128, 128),
+    ) -> None:
+        super().__init__()
+        self.state_dim, self.n_pending = state_dim, n_pending
+        self.act_dim = (in_dim - state_dim) // n_pending
+        self.step = mlp(state_dim + self.act_dim, model_arch, state_dim, activation)
+        self.actor = mlp(in_dim + state_dim, net_arch, out_dim, activation)
+
+    def rollout(self, z: torch.Tensor) -> torch.Tensor:
+        """The predicted states ``s_{t-d+1..t}``, concatenated oldest first."""
+        s_dim, a_dim = self.state_dim, self.act_dim
+        s = z[..., :s_dim]
+        preds = []
+        for k in range(self.n_pending):
+            a = z[..., s_dim + k * a_dim : s_dim + (k + 1) * a_dim]
+            s = s + self.step(torch.cat([s, a], dim=-1))
+            preds.append(s)
+        return torch.cat(preds, dim=-1)
+
+    def forward(self, z: torch.Tensor) -> torch.Tensor:
+        preds = self.rollout(z)
+        last = preds[..., -self.state_dim :]
+        return torch.cat([self.actor(torch.cat([z, last], dim=-1)), preds], dim=-1)
+
+
+class RolloutImitation(Imitation):
+    """MSE on the action plus ``weight`` x the MSE of every predicted intermediate state
+    ``s_{t-d+1..t}`` (mean over the ``d`` steps, standardised units).
+
+    The targets are the delayed environment's own true states at each pending action
+    (:meth:`DelayWrapper.pending_states`, read when the row is collected). Needs a Box
+    action space and a whole number of pending actions (delay x persistence a multiple
+    of the persistence, delay >= 1); the number of pending actions is read from the
+    augmented state's width when the network is built.
+    """
+
+    name = "rollout"
+    default_weight = 1.0
+    n_pending: int = 0
+
+    def build_net(self, in_dim, out_dim, net_arch, activation):  # noqa: ANN001, ANN201
+        assert isinstance(self.action_space, spaces.Box)
+        a_dim = int(np.prod(self.action_space.shape))
+        k, rest = divmod(in_dim - self.state_dim, a_dim)
+        if k < 1 or rest:
+            raise ConfigError(
+                f"DIDA loss 'rollout' needs a delay of at least one step on the flat "
+                f"augmented state (state {self.state_dim} + k x action {a_dim}, got {in_dim})"
+            )
+        self.n_pending = k
+        self.extra_dim = self.extra_out = k * self.state_dim
+        return RolloutNet(in_dim, out_dim, self.state_dim, k, net_arch, activation)
+
+    def extras(self, true_states: np.ndarray, envs: Sequence[DelayWrapper] = ()) -> np.ndarray:
+        if len(envs) != len(true_states):
+            raise ConfigError("DIDA loss 'rollout' needs the delayed envs the rows came from")
+        rows = np.stack([np.asarray(e.pending_states(), dtype=np.float32).ravel() for e in envs])
+        if rows.shape[1] != self.extra_dim:
+            raise ConfigError(
+                f"DIDA loss 'rollout': the envs hold {rows.shape[1]} state columns, the "
+                f"network predicts {self.extra_dim}"
+            )
+        return rows
+
+    def loss(self, policy, z, y, extra):  # noqa: ANN001, ANN201 - see Imitation.loss
+        h = policy.net(z)
+        n, s = policy.out_dim, self.state_dim
+        a = torch.tanh(h[:, :n]) if policy.bounded else h[:, :n]
+        # every true intermediate state in the delayed state's standardised units
+        target = (extra.reshape(len(z), -1, s) - policy.in_mean[:s]) / policy.in_std[:s]
+        pred = h[:, n:].reshape(len(z), -1, s)
+        return self.loss_fn(a, y) + self.weight * F.mse_loss(pred, target)
+
+
 #: The one registry of DIDA loss names (``"cross_entropy"`` is the plain loss on Discrete).
 IMITATIONS: dict[str, type[Imitation]] = {
     "mse": Imitation,
@@ -223,6 +329,7 @@ IMITATIONS: dict[str, type[Imitation]] = {
     "critic": CriticImitation,
     "gaussian": GaussianImitation,
     "belief": BeliefImitation,
+    "rollout": RolloutImitation,
 }
 
 

@@ -216,6 +216,23 @@ class DelayWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
                 break
         return total, due, bool(terminated), bool(truncated), info
 
+    def pending_states(self) -> np.ndarray:
+        """The true states ``s_{t-d+1}, ..., s_t`` that the pending actions led to, oldest
+        first, shape ``(n_pending, *obs_shape)``: the k-th is the state after the k-th
+        pending action. Training-time supervision (DIDA's ``rollout`` loss): the agent's
+        observation never contains them. Right after a reset with ``init_actions="d-1"``
+        the first is ``s_0`` again (the padded zero action "applied" to ``s_0``).
+
+        Only for a whole number of pending actions (base delay = pending x persistence).
+        """
+        p = self.persistence
+        if self.n_pending == 0 or self.base_delay != self.n_pending * p:
+            raise ConfigError(
+                "pending_states needs a delay of whole agent steps >= 1 "
+                f"(delay {self.delay}, persistence {p})"
+            )
+        return np.stack(list(self._states)[p::p])
+
     # ------------------------------------------------------------------ gym API
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
