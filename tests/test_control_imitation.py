@@ -22,6 +22,8 @@ from fxdelay.control.imitation import (
     CriticImitation,
     GaussianImitation,
     Imitation,
+    RolloutImitation,
+    RolloutNet,
     make_imitation,
 )
 
@@ -51,7 +53,7 @@ def _policy(space: spaces.Space, imitation: Imitation, obs_dim: int = 3) -> Dela
 
 
 def test_registry_names_and_refusals() -> None:
-    assert set(IMITATIONS) == {"mse", "cross_entropy", "critic", "gaussian", "belief"}
+    assert set(IMITATIONS) == {"mse", "cross_entropy", "critic", "gaussian", "belief", "rollout"}
     with pytest.raises(ConfigError, match="unknown DIDA loss 'huber'"):
         DIDAConfig.for_task("Pendulum-v1", loss="huber")
     with pytest.raises(ConfigError, match="loss_weight"):
@@ -177,7 +179,112 @@ def test_belief_loss_and_network() -> None:
     assert not torch.allclose(pol.raw_standardised(z), torch.tanh(h[:, :1]))
 
 
-@pytest.mark.parametrize("loss", ["critic", "gaussian", "belief"])
+def _exact_step_model(net: RolloutNet) -> None:
+    """Set the one-step model to ``g(s, a) = a`` exactly (relu(a) - relu(-a) through the
+    first two hidden units, every other weight zero): the rollout of ``s' = s + a``."""
+    s_dim, a_dim = net.state_dim, net.act_dim
+    assert s_dim == a_dim == 1
+    lin = [m for m in net.step if isinstance(m, nn.Linear)]
+    with torch.no_grad():
+        for m in lin:
+            m.weight.zero_()
+            m.bias.zero_()
+        lin[0].weight[0, s_dim] = 1.0  # h0 = relu(a)
+        lin[0].weight[1, s_dim] = -1.0  # h1 = relu(-a)
+        lin[1].weight[0, 0] = 1.0
+        lin[1].weight[1, 1] = 1.0
+        lin[2].weight[0, 0] = 1.0
+        lin[2].weight[0, 1] = -1.0
+
+
+def test_rollout_loss_is_zero_at_a_perfect_prediction_and_known_otherwise() -> None:
+    """State 1-D, 3 pending 1-D actions, standardisation the identity: with the model set
+    to the true dynamics ``s' = s + a`` and labels equal to the actor's own actions, the
+    loss is exactly 0; targets shifted by +1 give ``weight x 1``, the action term adds
+    the MSE of a label shift."""
+    im = RolloutImitation(None, 1, BOX, weight=0.5)
+    net = im.build_net(4, 1, (8,), "relu")
+    assert (im.n_pending, im.extra_dim, im.extra_out) == (3, 3, 3)
+    pol = DelayedPolicy(4, BOX, (8,), "relu", net=net)
+    pol._extra_out = True
+    _exact_step_model(net)
+    z = torch.tensor([[0.5, 1.0, -2.0, 0.25], [-1.0, 0.0, 0.5, 0.5]])
+    truth = torch.tensor([[1.5, -0.5, -0.25], [-1.0, -0.5, 0.0]])  # cumulative sums
+    np.testing.assert_allclose(net.rollout(z).detach(), truth, atol=1e-6)
+    y = pol.raw_standardised(z).detach()
+    assert im.loss(pol, z, y, truth).item() == pytest.approx(0.0, abs=1e-12)
+    assert im.loss(pol, z, y, truth + 1.0).item() == pytest.approx(0.5, abs=1e-6)
+    assert im.loss(pol, z, y + 0.1, truth).item() == pytest.approx(0.01, abs=1e-6)
+    # the targets are standardised like the delayed state: mean 1, std 2 maps truth*2+1
+    pol.in_mean.copy_(torch.tensor([1.0, 0.0, 0.0, 0.0]))
+    pol.in_std.copy_(torch.tensor([2.0, 1.0, 1.0, 1.0]))
+    assert im.loss(pol, z, y, truth * 2 + 1).item() == pytest.approx(0.0, abs=1e-12)
+
+
+def test_rollout_is_causal_and_acts_on_the_augmented_state_only() -> None:
+    """The k-th predicted state reads the delayed state and the first k pending actions,
+    never a later one (the leak test); the actor reads the last prediction; the policy's
+    act path takes nothing but the augmented state, row by row."""
+    torch.manual_seed(0)
+    space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+    im = RolloutImitation(None, 3, space)
+    net = im.build_net(3 + 4 * 2, 2, (16,), "relu")
+    assert im.n_pending == 4
+    z = torch.randn(5, 11)
+    base = net.rollout(z).detach().reshape(5, 4, 3)
+    for k in range(4):  # perturb the (k+1)-th pending action only
+        z2 = z.clone()
+        z2[:, 3 + 2 * k : 3 + 2 * (k + 1)] += 1.0
+        got = net.rollout(z2).detach().reshape(5, 4, 3)
+        torch.testing.assert_close(got[:, :k], base[:, :k])  # earlier states: untouched
+        assert (got[:, k:] - base[:, k:]).abs().amin(dim=-1).gt(0).all()
+    with torch.no_grad():  # the actor reads the belief's last state
+        before = net(z)[:, :2].clone()
+        net.step[-1].bias.add_(1.0)
+        assert not torch.allclose(net(z)[:, :2], before)
+    pol = DelayedPolicy(11, space, (16,), "relu", net=net)
+    pol._extra_out = True
+    one = pol.predict_batch(z[:1].numpy())
+    np.testing.assert_allclose(pol.predict_batch(z.numpy())[:1], one, atol=1e-6)
+    assert one.shape == (1, 2)
+
+
+def test_rollout_refusals() -> None:
+    im = RolloutImitation(None, 3, spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32))
+    with pytest.raises(ConfigError, match="delay of at least one step"):
+        im.build_net(3, 2, (8,), "relu")  # no pending action
+    with pytest.raises(ConfigError, match="delay of at least one step"):
+        im.build_net(3 + 3, 2, (8,), "relu")  # not a whole number of actions
+    im.build_net(3 + 2, 2, (8,), "relu")
+    with pytest.raises(ConfigError, match="needs the delayed envs"):
+        im.extras(np.zeros((2, 3)))
+
+
+def test_dida_stores_the_true_intermediate_states_for_rollout() -> None:
+    """In DIDA's own collection (Pendulum, delay 3, one env so rows follow one episode),
+    each row's stored states are exactly the true states after its pending actions: the
+    first is the next row's delayed state, the last the state the expert labelled."""
+    from stable_baselines3 import SAC
+
+    env = make_base_env("Pendulum-v1")
+    model = SAC("MlpPolicy", env, seed=0, device="cpu", policy_kwargs={"net_arch": [8, 8]})
+    expert = Expert.from_sb3(model, training_steps=0, source="test")
+    task = TaskSpec("Pendulum-v1", delay=3)
+    cfg = DIDAConfig.for_task(
+        "Pendulum-v1", iterations=1, steps_per_iter=150, n_envs=1, eval_episodes=1, loss="rollout"
+    )
+    algo = DIDA(task, expert, cfg, seed=2)
+    algo.collect(1.0)
+    obs, lab = algo.buffer.obs[:150], algo.buffer.labels[:150]
+    states = lab[:, 1:].reshape(150, 3, 3)  # (row, pending step, Pendulum's 3 state dims)
+    np.testing.assert_array_equal(states[:-1, 0], obs[1:, :3])  # s_{t-d+1} = next delayed
+    np.testing.assert_array_equal(states[:-3, 2], obs[3:, :3])  # s_t = delayed 3 rows on
+    np.testing.assert_array_equal(states[:-1, 1:], states[1:, :-1])  # the window slides
+    np.testing.assert_allclose(expert.predict_batch(states[:, -1]), lab[:, :1], atol=1e-5)
+    np.testing.assert_array_equal(obs[1:, 3:-1], obs[:-1, 4:])  # pending actions slide too
+
+
+@pytest.mark.parametrize("loss", ["critic", "gaussian", "belief", "rollout"])
 def test_dida_runs_and_resumes_with_every_loss(loss: str, tmp_path) -> None:
     """Two iterations with each variant, killed-and-resumed after the first, give the same
     curve; the buffer holds the variant's extra columns after the expert's action."""
@@ -201,7 +308,7 @@ def test_dida_runs_and_resumes_with_every_loss(loss: str, tmp_path) -> None:
     assert [h.score for h in resumed.history] == [h.score for h in full.history]
     assert [h.train_loss for h in resumed.history] == [h.train_loss for h in full.history]
     if loss != "gaussian":  # the stored true states are the ones the labels came from
-        true = algo.buffer.labels[:400, 1:]
+        true = algo.buffer.labels[:400, -3:]
         np.testing.assert_allclose(
             expert.predict_batch(true), algo.buffer.labels[:400, :1], atol=1e-5
         )

@@ -316,3 +316,47 @@ def test_encode_actions_by_hand() -> None:
     got = encode_actions(box, batched)
     assert got.shape == (2, 1, 6)
     assert got[1, 0].tolist() == [-0.5, 0.5, -0.25, 0.0, -1.0, 1.0]
+
+
+@pytest.mark.parametrize("delay,persistence", [(1, 1), (3, 1), (5, 1), (2, 3)])
+def test_pending_states_are_the_true_intermediate_states(delay: int, persistence: int) -> None:
+    """On the clock (state ``[t, last applied action]``) the k-th pending state is the true
+    state right after the k-th pending action, ``[t - d*p + k*p, a_k]``, and its last is
+    the true current state; the observation never contains any of them but the oldest's
+    predecessor."""
+    env = DelayWrapper(ClockEnv(horizon=200), delay, persistence=persistence, init_actions="d")
+    obs, info = env.reset(seed=0)
+    for k in range(1, 15):
+        a = np.array([k % 7 - 3.0], np.float32)
+        obs, _, _, _, info = env.step(a)
+        got = env.pending_states()
+        assert got.shape == (delay, 2)
+        np.testing.assert_array_equal(got[-1], info["undelayed_obs"])
+        pending = obs[2:]  # the augmented state's pending actions, oldest first
+        t_now = info["undelayed_obs"][0]
+        for j in range(delay):
+            np.testing.assert_array_equal(
+                got[j], [t_now - (delay - 1 - j) * persistence, pending[j]]
+            )
+        # the delayed state is the one before the first pending action
+        assert obs[0] == got[0][0] - persistence
+
+
+def test_pending_states_right_after_a_d_minus_1_reset() -> None:
+    """The paper's reset pads the oldest slot with a zero action "applied" to ``s_0``: the
+    first pending state is ``s_0`` again, then the fill's states."""
+    env = DelayWrapper(ClockEnv(), 3, init_actions="d-1")
+    obs, info = env.reset(seed=0)
+    got = env.pending_states()
+    np.testing.assert_array_equal(got[0], [0.0, -99.0])  # s_0 of the clock
+    np.testing.assert_array_equal(got[1:, 0], [1.0, 2.0])
+    np.testing.assert_array_equal(got[1:, 1], obs[3:])  # the two random fill actions
+    np.testing.assert_array_equal(got[-1], info["undelayed_obs"])
+
+
+@pytest.mark.parametrize("delay,persistence", [(0, 1), (1.5, 2)])
+def test_pending_states_needs_whole_agent_steps(delay: float, persistence: int) -> None:
+    env = DelayWrapper(ClockEnv(), delay, persistence=persistence)
+    env.reset(seed=0)
+    with pytest.raises(ConfigError, match="whole agent steps"):
+        env.pending_states()
