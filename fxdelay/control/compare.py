@@ -412,7 +412,7 @@ def variants_summary(rows: Sequence[Mapping[str, Any]]) -> str:
 def delay_rows(root: Path) -> list[dict[str, Any]]:
     """Per delay and method: the return at the method's :data:`DELAY_BUDGETS` own steps,
     per seed, and the references (undelayed, naive) of the same seeds."""
-    rows = []
+    rows: list[dict[str, Any]] = []
     for d in DELAY_SWEEP_DELAYS:
         task = f"Pendulum-v1-d{d}"
         for label, (folder, method) in delay_sources(d).items():
@@ -484,7 +484,7 @@ def plot_delays(rows: Sequence[Mapping[str, Any]], path: Path) -> Path:
             capsize=3,
             label=f"{label} ({DELAY_BUDGETS[label]:,} own steps)",
         )
-    ref = {}
+    ref: dict[int, Mapping[str, Any]] = {}
     for r in rows:
         ref.setdefault(r["delay"], r)
     xs = sorted(ref)

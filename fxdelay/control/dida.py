@@ -166,6 +166,12 @@ class DelayedPolicy(nn.Module):
     standardised target units; Discrete actions are logits.
     """
 
+    # registered buffers (saved with the weights), declared so that they type as tensors
+    in_mean: torch.Tensor
+    in_std: torch.Tensor
+    out_mean: torch.Tensor
+    out_scale: torch.Tensor
+
     def __init__(
         self,
         obs_dim: int,
@@ -180,16 +186,13 @@ class DelayedPolicy(nn.Module):
         super().__init__()
         self.action_space = action_space
         self.discrete = isinstance(action_space, spaces.Discrete)
-        if self.discrete:
-            out_dim = int(action_space.n)
-            self.bounded = False
-        elif isinstance(action_space, spaces.Box):
-            out_dim = int(np.prod(action_space.shape))
-            self.bounded = bool(
-                np.all(np.isfinite(action_space.low)) and np.all(np.isfinite(action_space.high))
-            )
-        else:
+        self.bounded = isinstance(action_space, spaces.Box) and bool(
+            np.all(np.isfinite(action_space.low)) and np.all(np.isfinite(action_space.high))
+        )
+        if not isinstance(action_space, (spaces.Discrete, spaces.Box)):
             raise ConfigError(f"unsupported action space {type(action_space).__name__}")
+        # Discrete: one logit per action; Box: one output per action dimension
+        out_dim = spaces.flatdim(action_space)
         self.out_dim = out_dim
         self.net = net if net is not None else mlp(obs_dim, net_arch, out_dim, activation)
         self._extra_out = False
@@ -198,6 +201,7 @@ class DelayedPolicy(nn.Module):
         self.register_buffer("out_mean", torch.zeros(out_dim))
         self.register_buffer("out_scale", torch.ones(out_dim))
         if self.bounded:
+            assert isinstance(action_space, spaces.Box)
             low = torch.as_tensor(action_space.low, dtype=torch.float32).reshape(-1)
             high = torch.as_tensor(action_space.high, dtype=torch.float32).reshape(-1)
             self.out_mean.copy_((high + low) / 2)
@@ -243,7 +247,7 @@ class DelayedPolicy(nn.Module):
             a = self(torch.as_tensor(np.asarray(obs), dtype=torch.float32)).numpy()
         if self.discrete:
             return a.astype(np.int64)
-        return a.reshape(len(a), *self.action_space.shape)
+        return a.reshape(len(a), *(self.action_space.shape or ()))
 
 
 class RingBuffer:
@@ -402,18 +406,18 @@ class DIDA:
         probe = self.envs[0]
         obs_space = probe.observation_space
         assert isinstance(obs_space, spaces.Box)
-        self.obs_dim = int(np.prod(obs_space.shape))
+        self.obs_dim = spaces.flatdim(obs_space)
         action_space = probe.action_space
         discrete = isinstance(action_space, spaces.Discrete)
         self.imitation: Imitation = make_imitation(
             cfg.loss or ("cross_entropy" if discrete else "mse"),
             expert,
-            int(np.prod(probe.env.observation_space.shape)),
+            spaces.flatdim(probe.env.observation_space),
             action_space,
             cfg.loss_weight,
         )
         self.loss_fn: nn.Module = self.imitation.loss_fn  # the plain loss (MSE / CE)
-        out_dim = int(action_space.n) if discrete else int(np.prod(action_space.shape))
+        out_dim = spaces.flatdim(action_space)  # Discrete: one logit per action
         net = self.imitation.build_net(self.obs_dim, out_dim, cfg.net_arch, cfg.activation)
         self.policy = DelayedPolicy(
             self.obs_dim, action_space, cfg.net_arch, cfg.activation, net=net
@@ -422,7 +426,7 @@ class DIDA:
         self.policy.eval()
         self.optimizer = self.make_optimizer(cfg.learning_rate)
         #: label columns of the expert's action; the imitation's extras follow them
-        self.label_dim = 1 if discrete else int(np.prod(action_space.shape))
+        self.label_dim = 1 if discrete else spaces.flatdim(action_space)
         self.buffer = RingBuffer(
             cfg.buffer_iterations * cfg.steps_per_iter,
             self.obs_dim,
@@ -540,8 +544,9 @@ class DIDA:
         y = pol.target(self.buffer.labels_t[:n, : self.label_dim]).double()
         a = torch.cat([x, torch.ones(n, 1, dtype=torch.float64)], dim=1)
         w = torch.linalg.lstsq(a, y).solution
+        if not isinstance(pol.net, nn.Sequential) or not isinstance(pol.net[-1], nn.Linear):
+            raise ConfigError("fit='lstsq' needs the plain MLP imitator (loss 'mse')")
         layer = pol.net[-1]
-        assert isinstance(layer, nn.Linear)
         with torch.no_grad():
             layer.weight.copy_(w[:-1].T.float())
             layer.bias.copy_(w[-1].float())

@@ -125,7 +125,7 @@ def fqi_targets(
     or None for the first iteration (``Q~_0 = 0``).
     """
     a = ACTION_VALUES
-    y = a[None, None, :] * (ret * scale)[..., None]
+    y: np.ndarray = a[None, None, :] * (ret * scale)[..., None]
     c = cost * scale
     cont = np.zeros_like(y)
     if q_next is not None:

@@ -87,7 +87,8 @@ class Market:
 
     def fill_mid(self, delay_s: float | None = None) -> np.ndarray:
         """``(D, N + 1)`` mid price (bid + spread / 2) at every fill instant."""
-        return self.fill_bid(delay_s) + self.fill_spread(delay_s) / 2.0
+        mid: np.ndarray = self.fill_bid(delay_s) + self.fill_spread(delay_s) / 2.0
+        return mid
 
     def returns_and_costs(self, delay_s: float | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Per-step mid return ``(p_{j+1} - p_j) / p_j`` ``(D, N)`` and half-spread cost
