@@ -107,6 +107,33 @@ def test_variants_summary_pairs_each_variant_with_todays_dida(tmp_path: Path) ->
     assert text.endswith("(no detectable difference, 3 paired seeds).")
 
 
+def test_variants_are_also_paired_with_the_tasks_default(tmp_path: Path) -> None:
+    """On HalfCheetah, where belief is the default (``dida.TASK_LOSS``), every other variant
+    is paired with belief as well as with today's DIDA; belief's own row is not."""
+    from fxdelay.control.dida import TASK_LOSS
+
+    for task, label in compare.VARIANT_DEFAULT.items():
+        assert label.split()[0] == TASK_LOSS[task.split("-v")[0]]
+    task, budget = "HalfCheetah-v5-d5", 200_000
+
+    def runs(*vals: float) -> list[tuple]:
+        return [("dida", s, budget, budget, v) for s, v in enumerate(vals)]
+
+    # normalised with REFS: today 0.5, 0.5, 0.5; belief 0.6, 0.6, 0.6; rollout 0.7, 0.6, 0.8
+    _folder(tmp_path, "halfcheetah-dida", task, runs(50.0, 100.0, 0.0), REFS)
+    _folder(tmp_path, "hc-belief-20it", task, runs(60.0, 120.0, 20.0), REFS)
+    _folder(tmp_path, "hc-rollout-20it", task, runs(70.0, 120.0, 60.0), REFS)
+    rows = compare.variant_rows(tmp_path)
+    assert [r["variant"] for r in rows] == ["mse (today's DIDA)", "belief (c)", "rollout (e)"]
+    assert "minus_default" not in rows[1]
+    d = rows[2]["minus_default"]
+    assert (d["n"], d["mean"]) == (3, pytest.approx(0.1))
+    assert rows[2]["minus_today"]["mean"] == pytest.approx(0.2)
+    md = compare.variants_markdown(rows)
+    assert "| rollout (e) | 3 | 0.70 ± 0.10 | +0.20 [" in md
+    assert "| vs belief (c): +0.10 [" in md
+
+
 def test_delay_rows_pair_each_baseline_with_dida(tmp_path: Path) -> None:
     steps = compare.DELAY_BUDGET
     rows = [("dida", s, steps, steps, v) for s, v in ((0, 90.0), (1, 180.0), (2, 80.0))]

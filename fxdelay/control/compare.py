@@ -86,6 +86,7 @@ VARIANT_STUDIES: dict[str, tuple[str, int, dict[str, str]]] = {
             "critic (a)": "hc-critic-20it",
             "gaussian (b)": "hc-gaussian-20it",
             "belief (c)": "hc-belief-20it",
+            "rollout (e)": "hc-rollout-20it",
         },
     ),
     "Pendulum-v1-d5": ("pendulum-dida10", 100_000, {"belief (c)": "pendulum-belief-10it"}),
@@ -96,6 +97,9 @@ VARIANT_STUDIES: dict[str, tuple[str, int, dict[str, str]]] = {
     "Reacher-v5-d5": ("reacher-mse-20it", 200_000, {"belief (c)": "reacher-belief-20it"}),
     "Walker2d-v5-d5": ("walker2d-dida", 200_000, {"belief (c)": "walker2d-belief-20it"}),
 }
+#: The label of each study's row that runs the task's default imitation step where that is
+#: not the paper's MSE (``dida.TASK_LOSS``): every other variant is also paired with it.
+VARIANT_DEFAULT: dict[str, str] = {"HalfCheetah-v5-d5": "belief (c)"}
 #: label -> folder of every variant run (they are never a task's main DIDA run), and of
 #: today's DIDA rerun beside them where a study's base is not the main run
 VARIANTS: dict[str, str] = {
@@ -355,6 +359,10 @@ def _variant_rows(
         )
     if not found:
         return rows
+    default = next((r for r in found if r["variant"] == VARIANT_DEFAULT.get(task)), None)
+    for r in found:
+        if default is not None and r is not default:
+            r["minus_default"] = paired_difference(r["normalised"], default["normalised"])
     today = {**common, "variant": "mse (today's DIDA)", "folder": base.folder, "normalised": ref}
     return [today, *found]
 
@@ -374,16 +382,21 @@ def variants_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
     lines = [
         "| task, delay 5 | own env steps (budget of this row) | imitation step | seeds | "
         "normalised (10 test episodes, mean ± std) | variant − today's DIDA, paired (95 % t) "
+        "| variant − the task's default where that is a variant, paired (95 % t) "
         "| final policy on 30 test episodes, normalised | folder |",
-        "|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         diff = _fmt_diff(r["minus_today"]) if "minus_today" in r else ""
+        vs_default = ""
+        if "minus_default" in r:
+            vs_default = f"vs {VARIANT_DEFAULT[r['task']]}: {_fmt_diff(r['minus_default'])}"
         f30 = r.get("final30")
         f30s = _fmt_ms(list(f30.values())) if f30 else "not run"
         lines.append(
             f"| {r['task']} | {r['budget']:,} | {r['variant']} | {len(r['normalised'])} | "
-            f"{_fmt_ms(list(r['normalised'].values()))} | {diff} | {f30s} | `{r['folder']}/` |"
+            f"{_fmt_ms(list(r['normalised'].values()))} | {diff} | {vs_default} | {f30s} | "
+            f"`{r['folder']}/` |"
         )
     return "\n".join(lines) + "\n"
 

@@ -25,11 +25,13 @@ pendulum-dida10)  # issue 13's 5 seeds (read back from the committed trials) + s
     cp -rn docs/results/control/pendulum-dida/trials/Pendulum-v1-d5/{dida,expert} \
         reports/ctrl/$out/trials/Pendulum-v1-d5/
     args=(--envs Pendulum-v1 --methods dida --seeds 0 1 2 3 4 5 6 7 8 9 --iterations 25) ;;
-hc-variant)  # LOSS=critic|gaussian|belief|mse on HalfCheetah, ITER x 10k steps, SEEDS
-    out=hc-${LOSS:?LOSS=critic|gaussian|belief|mse}-${ITER:-20}it
-    seed_refs halfcheetah-dida HalfCheetah-v5-d5 "$out"
+hc-variant)  # LOSS=critic|gaussian|belief|rollout|mse on HalfCheetah, ITER x 10k steps, SEEDS;
+    # ALGO=tqc imitates the zoo's TQC agent instead of its SAC (variant (d), the expert's
+    # speed): its references (undelayed, naive, random) are measured anew in that folder
+    out=hc-${LOSS:?LOSS=critic|gaussian|belief|rollout|mse}${ALGO:+-$ALGO}-${ITER:-20}it
+    [ -n "${ALGO:-}" ] || seed_refs halfcheetah-dida HalfCheetah-v5-d5 "$out"
     args=(--envs HalfCheetah-v5 --methods dida --seeds ${SEEDS:-0} --iterations "${ITER:-20}"
-          --eval-every 5 --loss "$LOSS" ${WEIGHT:+--loss-weight $WEIGHT}) ;;
+          --eval-every 5 --loss "$LOSS" ${WEIGHT:+--loss-weight $WEIGHT} ${ALGO:+--algo $ALGO}) ;;
 pendulum-variant)  # LOSS on Pendulum, ITER x 10k steps (the "does not lose on Pendulum" check)
     out=pendulum-${LOSS:?LOSS=critic|gaussian|belief}-${ITER:-10}it
     seed_refs pendulum-dida Pendulum-v1-d5 "$out"
