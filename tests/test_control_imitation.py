@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 from types import SimpleNamespace
 
+import gymnasium as gym
 import numpy as np
 import pytest
 import torch
@@ -260,6 +261,51 @@ def test_rollout_refusals() -> None:
         im.extras(np.zeros((2, 3)))
 
 
+class Integrator(gym.Env):
+    """``s' = s + a`` on one dimension: the rollout's exact model is ``g(s, a) = a``."""
+
+    observation_space = spaces.Box(-1e3, 1e3, shape=(1,), dtype=np.float32)
+    action_space = BOX
+
+    def reset(self, *, seed=None, options=None):  # noqa: ANN001, ANN201
+        super().reset(seed=seed)
+        self.s = np.array([0.5], np.float32)
+        return self.s.copy(), {}
+
+    def step(self, action):  # noqa: ANN001, ANN201
+        self.s = self.s + np.asarray(action, np.float32).reshape(1)
+        return self.s.copy(), 0.0, False, False, {}
+
+
+def test_diagnose_state_prediction_error_is_zero_for_the_exact_model() -> None:
+    """The diagnostic scores each predicted pending state against the env's true one: 0
+    for the exact one-step model, the known squared shift when the standardisation is off."""
+    from fxdelay.control import diagnose
+    from fxdelay.control.wrappers import DelayWrapper
+
+    im = RolloutImitation(None, 1, BOX)
+    net = im.build_net(1 + 3, 1, (8,), "relu")
+    _exact_step_model(net)
+    pol = DelayedPolicy(4, BOX, (8,), "relu", net=net)
+    pol._extra_out = True
+    env = DelayWrapper(Integrator(), 3, init_actions="d")
+    obs, _ = env.reset(seed=0)
+    for a in (0.5, -1.0, 0.25, 0.75):
+        np.testing.assert_allclose(diagnose.state_prediction_error(pol, obs, env), 0, atol=1e-10)
+        obs, *_ = env.step(np.array([a], np.float32))
+    # a delayed state read 1 too high (in_mean -1 on the state column): every prediction off by 1
+    pol.in_mean.copy_(torch.tensor([-1.0, 0.0, 0.0, 0.0]))
+    got = diagnose.state_prediction_error(pol, obs, env)
+    np.testing.assert_allclose(got, [0.0, 0.0, 0.0], atol=1e-10)  # the targets shift alike
+    pol.in_std.copy_(torch.tensor([1.0, 2.0, 2.0, 2.0]))  # actions read at half their size
+    want = np.cumsum(obs[1:] / 2) ** 2  # each prediction misses half the actions so far
+    np.testing.assert_allclose(
+        diagnose.state_prediction_error(pol, obs, env), want, rtol=1e-5, atol=1e-10
+    )
+    pol_mse = DelayedPolicy(4, BOX, (8,), "relu")
+    assert diagnose.state_prediction_error(pol_mse, obs, env) is None
+
+
 def test_dida_stores_the_true_intermediate_states_for_rollout() -> None:
     """In DIDA's own collection (Pendulum, delay 3, one env so rows follow one episode),
     each row's stored states are exactly the true states after its pending actions: the
@@ -337,6 +383,8 @@ def test_diagnose_reads_back_a_finished_trial(tmp_path) -> None:
     np.testing.assert_allclose(final["returns"][:3], res.detail["history"][-1]["scores"])
     prof = diagnose.profile(tmp_path / "trial", episodes=1)
     assert len(prof["imitation_mse_per_dim"]) == 1 and prof["imitation_mse_per_dim"][0] >= 0
+    (belief_err,) = prof["state_prediction_mse_per_step"]  # belief: the current state only
+    assert belief_err >= 0
     assert prof["mean_abs_action_imitator"][0] <= 2.0  # Pendulum's torque bound
     with pytest.raises(ConfigError, match="not a finished DIDA trial"):
         diagnose.load_trained(tmp_path)

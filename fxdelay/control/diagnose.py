@@ -6,7 +6,11 @@
   the expert's action on the true current state, the imitator's action, and the forward
   speed (MuJoCo's ``x_velocity``). It reports the imitation error per action dimension on
   the imitator's own state distribution, the mean |action| of expert and imitator, and the
-  speed profile over the episode (JSON + PNG).
+  speed profile over the episode (JSON + PNG). For the imitators that predict the true
+  state (``belief``, ``rollout``) it also reports that prediction's error on the same
+  steps, in the delayed state's standardised units, per pending step (``belief``: the
+  current state only), so a result can be read as "the state estimate is poor" or "the
+  estimate is good and the actor still shrinks".
 
 Run: ``python -m fxdelay.control.diagnose final TRIAL_FOLDER... --episodes 30`` or
 ``python -m fxdelay.control.diagnose profile TRIAL_FOLDER --label NAME --out FOLDER``.
@@ -28,6 +32,7 @@ from fxdelay.common.manifest import write_json_atomic, write_manifest
 from fxdelay.control.dida import DIDA
 from fxdelay.control.envs import eval_seed, evaluate, make_delayed_env
 from fxdelay.control.experiments import TrialSpec, _expert, _spec_from_json
+from fxdelay.control.imitation import BeliefNet, RolloutNet
 
 
 def load_trained(folder: Path) -> tuple[DIDA, TrialSpec]:
@@ -64,7 +69,7 @@ def profile(folder: Path, episodes: int = 5) -> dict[str, Any]:
     """Per-step expert and imitator actions and forward speed on the imitator's episodes."""
     algo, spec = load_trained(folder)
     env_seed = eval_seed(spec.seed)
-    err, a_exp, a_imi, speed = [], [], [], []
+    err, a_exp, a_imi, speed, s_err = [], [], [], [], []
     for i in range(episodes):
         env = make_delayed_env(spec.task)
         obs, info = env.reset(seed=env_seed + i)
@@ -72,6 +77,9 @@ def profile(folder: Path, episodes: int = 5) -> dict[str, Any]:
         e_ep, ai_ep, ae_ep, v_ep = [], [], [], []
         done = False
         while not done:
+            se = state_prediction_error(algo.policy, obs, env)
+            if se is not None:
+                s_err.append(se)
             a = algo.policy.predict_batch(obs[None])[0]
             ae = algo.expert.predict_batch(np.asarray(true)[None])[0]
             obs, _, term, trunc, info = env.step(a)
@@ -113,7 +121,28 @@ def profile(folder: Path, episodes: int = 5) -> dict[str, Any]:
         "speed_expert_undelayed_mean": _mean_speed(exp_speed),
         "speed_profile_imitator": np.mean([v[:m] for v in speed], 0).tolist(),
         "speed_profile_expert": np.mean([v[:m] for v in exp_speed], 0).tolist(),
+        "state_prediction_mse_per_step": np.mean(s_err, 0).tolist() if s_err else None,
     }
+
+
+def state_prediction_error(policy: Any, obs: np.ndarray, env: Any) -> np.ndarray | None:
+    """MSE (over state dims, standardised units) of the imitator's predicted true states at
+    this step: one per pending step for ``rollout`` (``s_{t-d+1..t}``), one (``s_t``) for
+    ``belief``, None for imitators that predict no state. Reads the env's true states only
+    to score the prediction, after the policy has seen nothing but ``obs``."""
+    net = policy.net
+    with torch.inference_mode():
+        z = policy.standardise(torch.as_tensor(np.asarray(obs, dtype=np.float32))[None])
+        if isinstance(net, RolloutNet):
+            pred = net.rollout(z)[0].reshape(net.n_pending, net.state_dim)
+        elif isinstance(net, BeliefNet):
+            pred = net.belief(z)[0].reshape(1, -1)
+        else:
+            return None
+        s = pred.shape[1]
+        true = torch.as_tensor(np.asarray(env.pending_states(), dtype=np.float32))[-len(pred) :]
+        true = (true.reshape(len(pred), s) - policy.in_mean[:s]) / policy.in_std[:s]
+        return ((pred - true) ** 2).mean(1).numpy()
 
 
 def _mean_speed(per_episode: list[np.ndarray]) -> float | None:
