@@ -341,7 +341,7 @@ def _variant_rows(
         return rows
     ref = base.at(budget)
     common = {"task": task, "budget": budget}
-    found = []
+    found: list[dict[str, Any]] = []
     for label, folder in variants.items():
         c = read_curves(root, folder, task, "dida")
         if c is None or not c.at(budget):
