@@ -134,6 +134,27 @@ def test_variants_are_also_paired_with_the_tasks_default(tmp_path: Path) -> None
     assert "| vs belief (c): +0.10 [" in md
 
 
+def test_expert_speed_rows_normalise_each_run_by_its_own_expert(tmp_path: Path) -> None:
+    """Variant (d): each run normalised against its own expert, the absolute returns and
+    the normalised scores both paired with the first expert's run."""
+    task, budget = compare.EXPERT_SPEED_TASK, compare.EXPERT_SPEED_BUDGET
+    sac, tqc = compare.EXPERT_SPEED.values()
+    fast = {s: {**r, "undelayed": 2 * r["undelayed"]} for s, r in REFS.items()}
+
+    def runs(*vals: float) -> list[tuple]:
+        return [("dida", s, budget, budget, v) for s, v in enumerate(vals)]
+
+    _folder(tmp_path, sac, task, runs(50.0, 100.0, 0.0), REFS)  # normalised 0.5 each
+    _folder(tmp_path, tqc, task, runs(60.0, 120.0, 50.0), fast)  # 0.3, 0.3, 0.5
+    rows = compare.expert_speed_rows(tmp_path)
+    assert [r["folder"] for r in rows] == [sac, tqc]
+    assert rows[1]["normalised"] == pytest.approx({0: 0.3, 1: 0.3, 2: 0.5})
+    assert rows[1]["minus_first_return"]["mean"] == pytest.approx(80.0 / 3)
+    assert rows[1]["minus_first_normalised"]["mean"] == pytest.approx(-0.4 / 3)
+    md = compare.expert_speed_markdown(rows)
+    assert "| 3 | 267 | 77 ± 38 | 0.37 ± 0.12 | +27 [" in md
+
+
 def test_delay_rows_pair_each_baseline_with_dida(tmp_path: Path) -> None:
     steps = compare.DELAY_BUDGET
     rows = [("dida", s, steps, steps, v) for s, v in ((0, 90.0), (1, 180.0), (2, 80.0))]

@@ -422,6 +422,75 @@ def variants_summary(rows: Sequence[Mapping[str, Any]]) -> str:
     return " ".join(parts)
 
 
+#: Variant (d) of issue 22, the expert's speed: the same DIDA (HalfCheetah's default,
+#: belief) imitating each zoo expert, label -> folder, at the variant study's budget. Each
+#: run is normalised against its *own* expert; the absolute returns are compared too,
+#: since a faster expert can give a better delayed policy and a lower normalised score.
+EXPERT_SPEED_TASK, EXPERT_SPEED_BUDGET = "HalfCheetah-v5-d5", 200_000
+EXPERT_SPEED: dict[str, str] = {
+    "SAC (the default expert)": "hc-belief-20it",
+    "TQC (faster)": "hc-belief-tqc-20it",
+}
+
+
+def expert_speed_rows(root: Path) -> list[dict[str, Any]]:
+    """Per expert of :data:`EXPERT_SPEED` that ran: its undelayed return, DIDA's return and
+    normalised score per seed at the budget, and (after the first) the paired difference
+    from the first expert's run in return and in normalised score."""
+    rows: list[dict[str, Any]] = []
+    for label, folder in EXPERT_SPEED.items():
+        c = read_curves(root, folder, EXPERT_SPEED_TASK, "dida")
+        if c is None or not c.at(EXPERT_SPEED_BUDGET):
+            continue
+        ret = {s: v[EXPERT_SPEED_BUDGET] for s, v in c.scores.items() if EXPERT_SPEED_BUDGET in v}
+        row: dict[str, Any] = {
+            "expert": label,
+            "folder": folder,
+            "returns": ret,
+            "normalised": c.at(EXPERT_SPEED_BUDGET),
+            "undelayed": {s: c.references[s]["undelayed"] for s in ret},
+        }
+        if rows:
+            row["minus_first_return"] = paired_difference(ret, rows[0]["returns"])
+            row["minus_first_normalised"] = paired_difference(
+                row["normalised"], rows[0]["normalised"]
+            )
+        rows.append(row)
+    return rows
+
+
+def _fmt_diff_return(d: Mapping[str, Any]) -> str:
+    if "low" not in d:
+        return f"{d.get('mean', float('nan')):+,.0f} ({d['n']} seed, no interval)"
+    verdict = "no detectable difference" if d["low"] <= 0 <= d["high"] else "beyond noise"
+    return (
+        f"{d['mean']:+,.0f} [{d['low']:+,.0f}, {d['high']:+,.0f}] ({verdict}, "
+        f"{d['n']} paired seeds)"
+    )
+
+
+def expert_speed_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
+    first = rows[0]["expert"] if rows else ""
+    lines = [
+        f"| expert imitated ({EXPERT_SPEED_TASK}, DIDA with belief, "
+        f"{EXPERT_SPEED_BUDGET // 1000}k own steps) | seeds | expert's undelayed return | "
+        "DIDA's return (mean ± std) | normalised against its own expert | "
+        f"− {first}: return, paired (95 % t) | − {first}: normalised, paired (95 % t) | folder |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        m, sd = mean_std(list(r["returns"].values()))
+        um, _ = mean_std(list(r["undelayed"].values()))
+        ret = f"{m:,.0f}" + ("" if math.isnan(sd) else f" ± {sd:,.0f}")
+        d_ret = _fmt_diff_return(r["minus_first_return"]) if "minus_first_return" in r else ""
+        d_norm = _fmt_diff(r["minus_first_normalised"]) if "minus_first_normalised" in r else ""
+        lines.append(
+            f"| {r['expert']} | {len(r['returns'])} | {um:,.0f} | {ret} | "
+            f"{_fmt_ms(list(r['normalised'].values()))} | {d_ret} | {d_norm} | `{r['folder']}/` |"
+        )
+    return "\n".join(lines) + "\n"
+
+
 def delay_rows(root: Path) -> list[dict[str, Any]]:
     """Per delay and method: the return at the method's :data:`DELAY_BUDGETS` own steps,
     per seed, and the references (undelayed, naive) of the same seeds."""
@@ -571,8 +640,17 @@ def render(root: Path) -> dict[str, Any]:
         md += ["## Pendulum: return vs delay", "", delay_markdown(drows)]
     if vrows:
         md += ["## DIDA's imitation variants (issue 22)", "", variants_markdown(vrows)]
+    erows = expert_speed_rows(root)
+    if erows:
+        md += ["## The expert's speed (issue 22, variant d)", "", expert_speed_markdown(erows)]
     (root / "comparison.md").write_text("\n".join(md))
-    payload = {"equal_budget": rows, "delays": drows, "variants": vrows, "figures": figs}
+    payload = {
+        "equal_budget": rows,
+        "delays": drows,
+        "variants": vrows,
+        "expert_speed": erows,
+        "figures": figs,
+    }
     payload["paragraph"] = summary_paragraph(payload)
     write_json_atomic(root / "comparison.json", payload)
     return payload

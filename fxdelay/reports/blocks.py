@@ -449,6 +449,13 @@ def control_variants_summary(results: Results) -> str:
     return compare.variants_summary(compare.variant_rows(results.root / "control"))
 
 
+def control_expert_speed(results: Results) -> str:
+    """Variant (d): the same DIDA imitating a slower and a faster zoo expert (issue 22)."""
+    from fxdelay.control import compare
+
+    return compare.expert_speed_markdown(compare.expert_speed_rows(results.root / "control"))
+
+
 def control_comparison_summary(results: Results) -> str:
     """The one-paragraph verdict of the equal-budget comparison, per task and baseline."""
     from fxdelay.control import compare

@@ -100,6 +100,7 @@ BLOCKS: dict[str, Renderer] = {
     "control.delays": blocks.control_delays,
     "control.variants": blocks.control_variants,
     "control.variants_summary": blocks.control_variants_summary,
+    "control.expert_speed": blocks.control_expert_speed,
     "control.comparison_summary": blocks.control_comparison_summary,
     "bench.summary": blocks.bench_summary,
     "imitators.cost": blocks.imitators_cost,
