@@ -92,3 +92,21 @@ def test_user_errors_exit_2(
     err = capsys.readouterr().err
     assert err.startswith("fxdelay: error:") and "Traceback" not in err
     assert not (tmp_path / "control" / "dida" / "LinearGaussian-d2p5").exists()
+
+
+def test_algo_alone_picks_the_zoo_agent() -> None:
+    """``--algo tqc`` without ``--expert`` imitates the zoo's TQC (it was once dropped
+    silently, and the task's default SAC ran); with ``--expert trained`` it is refused."""
+    from fxdelay.cli.control import _spec
+    from fxdelay.common.errors import ConfigError
+    from fxdelay.control.experts import ExpertSpec
+
+    def spec(*argv: str):  # noqa: ANN202
+        return _spec(build_parser().parse_args(["control", "sweep", *argv]))
+
+    assert spec() is None  # the task's default expert (zoo SAC; Reacher's trained SAC)
+    assert spec("--algo", "tqc") == ExpertSpec(kind="zoo", algo="tqc")
+    assert spec("--expert", "zoo") == ExpertSpec(kind="zoo", algo="sac")
+    assert spec("--expert", "trained", "--expert-seed", "3") == ExpertSpec("trained", "sac", 3)
+    with pytest.raises(ConfigError, match="--algo picks a zoo agent"):
+        spec("--expert", "trained", "--algo", "tqc")

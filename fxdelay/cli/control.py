@@ -64,7 +64,11 @@ def _expert_args(p: argparse.ArgumentParser) -> None:
         help="zoo: pretrained RL-Zoo agent; trained: `expert train` output "
         "(default: zoo, except Reacher: trained)",
     )
-    p.add_argument("--algo", choices=("sac", "tqc"), default="sac", help="zoo agent (default sac)")
+    p.add_argument(
+        "--algo",
+        choices=("sac", "tqc"),
+        help="zoo agent (default sac); given alone it implies --expert zoo",
+    )
     p.add_argument(
         "--expert-seed", type=int, default=0, help="seed of a trained expert (default 0)"
     )
@@ -283,9 +287,13 @@ def _threads(args: argparse.Namespace) -> None:
 def _spec(args: argparse.Namespace) -> Any:
     from fxdelay.control.experts import ExpertSpec
 
-    if getattr(args, "expert", None) is None:
-        return None
-    return ExpertSpec(kind=args.expert, algo=args.algo, seed=args.expert_seed)
+    kind, algo = getattr(args, "expert", None), getattr(args, "algo", None)
+    if kind is None and algo is None:
+        return None  # the task's default expert
+    if kind == "trained" and algo is not None:
+        raise ConfigError("--algo picks a zoo agent; drop it with --expert trained")
+    # --algo alone used to be dropped silently (the task's default, SAC, ran instead)
+    return ExpertSpec(kind=kind or "zoo", algo=algo or "sac", seed=args.expert_seed)
 
 
 def _tasks(args: argparse.Namespace) -> tuple[Any, ...]:
