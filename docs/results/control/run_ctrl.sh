@@ -12,7 +12,7 @@ cd "$(dirname "$0")/../../.."
 export PYTHONPATH=$PWD OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 OMP_WAIT_POLICY=passive
 PY=${PY:-/work/main/.venv/bin/python}
 mkdir -p reports/ctrl/logs
-what=${1:?usage: run_ctrl.sh pendulum-dida10|hc-variant|pendulum-variant|variant|trpo|pendulum-delays|pendulum-delays-asac|pendulum-delays-msac|sac}
+what=${1:?usage: run_ctrl.sh pendulum-dida10|hc-variant|hc-expert|pendulum-variant|variant|trpo|pendulum-delays|pendulum-delays-asac|pendulum-delays-msac|sac}
 seed_refs() {  # reuse the committed reference (expert) trials of a task: same spec, same seeds
     local src=docs/results/control/$1/trials/$2/expert dst=reports/ctrl/$3/trials/$2
     [ -d "$src" ] && mkdir -p "$dst" && cp -rn "$src" "$dst/" || true
@@ -26,12 +26,19 @@ pendulum-dida10)  # issue 13's 5 seeds (read back from the committed trials) + s
         reports/ctrl/$out/trials/Pendulum-v1-d5/
     args=(--envs Pendulum-v1 --methods dida --seeds 0 1 2 3 4 5 6 7 8 9 --iterations 25) ;;
 hc-variant)  # LOSS=critic|gaussian|belief|rollout|mse on HalfCheetah, ITER x 10k steps, SEEDS;
-    # ALGO=tqc imitates the zoo's TQC agent instead of its SAC (variant (d), the expert's
-    # speed): its references (undelayed, naive, random) are measured anew in that folder
-    out=hc-${LOSS:?LOSS=critic|gaussian|belief|rollout|mse}${ALGO:+-$ALGO}-${ITER:-20}it
-    [ -n "${ALGO:-}" ] || seed_refs halfcheetah-dida HalfCheetah-v5-d5 "$out"
+    # ALGO=tqc imitates the zoo's TQC agent instead of its SAC, EXPERT_SEED=S the SAC trained
+    # here by `run_ctrl.sh hc-expert` (variant (d), the expert's speed): their references
+    # (undelayed, naive, random) are measured anew in that folder
+    expert=(${ALGO:+--algo $ALGO} ${EXPERT_SEED:+--expert trained --expert-seed $EXPERT_SEED})
+    out=hc-${LOSS:?LOSS=critic|gaussian|belief|rollout|mse}${ALGO:+-$ALGO}${EXPERT_SEED:+-trained$EXPERT_SEED}-${ITER:-20}it
+    [ -n "${ALGO:-}${EXPERT_SEED:-}" ] || seed_refs halfcheetah-dida HalfCheetah-v5-d5 "$out"
     args=(--envs HalfCheetah-v5 --methods dida --seeds ${SEEDS:-0} --iterations "${ITER:-20}"
-          --eval-every 5 --loss "$LOSS" ${WEIGHT:+--loss-weight $WEIGHT} ${ALGO:+--algo $ALGO}) ;;
+          --eval-every 5 --loss "$LOSS" ${WEIGHT:+--loss-weight $WEIGHT} "${expert[@]}") ;;
+hc-expert)  # a slower HalfCheetah expert for variant (d): SB3 SAC undelayed, STEPS (60k: well
+    # short of the zoo's), seed EXPERT_SEED; model.zip stays in reports/control/experts/
+    git rev-parse HEAD > reports/ctrl/hc-expert.commit 2>/dev/null || true
+    exec nice -n 19 "$PY" -m fxdelay control expert train --env HalfCheetah-v5 \
+        --steps "${STEPS:-60000}" --seed "${EXPERT_SEED:-0}" >>reports/ctrl/logs/hc-expert.log 2>&1 ;;
 pendulum-variant)  # LOSS on Pendulum, ITER x 10k steps (the "does not lose on Pendulum" check)
     out=pendulum-${LOSS:?LOSS=critic|gaussian|belief}-${ITER:-10}it
     seed_refs pendulum-dida Pendulum-v1-d5 "$out"
