@@ -456,6 +456,51 @@ def control_expert_speed(results: Results) -> str:
     return compare.expert_speed_markdown(compare.expert_speed_rows(results.root / "control"))
 
 
+#: The committed ``diagnose profile`` folders of HalfCheetah, in the order they were run.
+HC_DIAGNOSTICS = ("control/hc-diagnostics", "control/hc-diagnostics-e")
+
+
+def control_hc_diagnostics(results: Results) -> str:
+    """Issue 22's diagnostics, one row per profiled imitator: imitation error, |action| of
+    imitator and expert on the same true states, forward speed, and (belief, rollout) the
+    error of the imitator's own prediction of the true state."""
+    rows = []
+    for folder in HC_DIAGNOSTICS:
+        if not results.exists(f"{folder}/profiles.json"):
+            continue
+        for label, p in results.json(f"{folder}/profiles.json").items():
+            err = p.get("state_prediction_mse_per_step")
+            rows.append(
+                [
+                    label,
+                    f"{p['seed']}",
+                    f"{np.mean(p['imitation_mse_per_dim']):.3f}",
+                    f"{np.mean(p['mean_abs_action_imitator']):.3f}",
+                    f"{np.mean(p['mean_abs_action_expert']):.3f}",
+                    f"{p['speed_imitator_mean']:.2f}",
+                    f"{p['speed_expert_undelayed_mean']:.2f}",
+                    "not measured" if err is None else ", ".join(f"{e:.3f}" for e in err),
+                    f"`{folder.split('/', 1)[1]}/`",
+                ]
+            )
+    head = [
+        "imitator (HalfCheetah-v5, delay 5, 200k own steps)",
+        "seed",
+        "imitation MSE (mean over action dims)",
+        "mean abs action, imitator",
+        "mean abs action, expert on the same true states",
+        "forward speed, imitator",
+        "forward speed, expert undelayed",
+        "state-prediction MSE at act time (standardised; per pending step, oldest first)",
+        "folder",
+    ]
+    return md_table(head, rows) + (
+        "\n\nEach row: `python -m fxdelay.control.diagnose profile`, 5 held-out test episodes "
+        "of that run's seed, the expert labelling the true state at every step the imitator "
+        "plays."
+    )
+
+
 def control_comparison_summary(results: Results) -> str:
     """The one-paragraph verdict of the equal-budget comparison, per task and baseline."""
     from fxdelay.control import compare

@@ -101,6 +101,7 @@ BLOCKS: dict[str, Renderer] = {
     "control.variants": blocks.control_variants,
     "control.variants_summary": blocks.control_variants_summary,
     "control.expert_speed": blocks.control_expert_speed,
+    "control.hc_diagnostics": blocks.control_hc_diagnostics,
     "control.comparison_summary": blocks.control_comparison_summary,
     "bench.summary": blocks.bench_summary,
     "imitators.cost": blocks.imitators_cost,
