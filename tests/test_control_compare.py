@@ -138,7 +138,7 @@ def test_expert_speed_rows_normalise_each_run_by_its_own_expert(tmp_path: Path) 
     """Variant (d): each run normalised against its own expert, the absolute returns and
     the normalised scores both paired with the first expert's run."""
     task, budget = compare.EXPERT_SPEED_TASK, compare.EXPERT_SPEED_BUDGET
-    sac, tqc = compare.EXPERT_SPEED.values()
+    sac, tqc, _ = compare.EXPERT_SPEED.values()
     fast = {s: {**r, "undelayed": 2 * r["undelayed"]} for s, r in REFS.items()}
 
     def runs(*vals: float) -> list[tuple]:

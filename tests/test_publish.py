@@ -156,3 +156,29 @@ def test_learning_blocks_from_the_long_decomposition(tmp_path):
     assert "no detectable difference (-1.00, interval [-3.00, +1.00])" in head
     assert "| (c) DIDA − imitator@0 s | — | — |" in head  # not in the file: a dash, not a number
     assert learning_worlds(r).count("| bars | linear | 2 |") == 1
+
+
+def test_hc_diagnostics_block_from_a_profile_file(tmp_path):
+    """The diagnostics block reads each committed profiles.json: means over action dims,
+    speeds, and the state-prediction error per pending step (or "not measured")."""
+    import json
+
+    from fxdelay.reports import blocks
+
+    prof = {
+        "seed": 1,
+        "imitation_mse_per_dim": [0.1, 0.3],
+        "mean_abs_action_imitator": [0.5, 0.7],
+        "mean_abs_action_expert": [0.8, 0.6],
+        "speed_imitator_mean": 4.0,
+        "speed_expert_undelayed_mean": 9.5,
+    }
+    folder = tmp_path / blocks.HC_DIAGNOSTICS[1]
+    folder.mkdir(parents=True)
+    both = {"a": prof, "b": {**prof, "state_prediction_mse_per_step": [0.01, 0.25]}}
+    (folder / "profiles.json").write_text(json.dumps(both))
+    md = blocks.control_hc_diagnostics(publish.Results(tmp_path))
+    assert (
+        "| a | 1 | 0.200 | 0.600 | 0.700 | 4.00 | 9.50 | not measured | `hc-diagnostics-e/` |" in md
+    )
+    assert "| b | 1 | 0.200 | 0.600 | 0.700 | 4.00 | 9.50 | 0.010, 0.250 |" in md

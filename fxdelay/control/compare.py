@@ -430,6 +430,7 @@ EXPERT_SPEED_TASK, EXPERT_SPEED_BUDGET = "HalfCheetah-v5-d5", 200_000
 EXPERT_SPEED: dict[str, str] = {
     "SAC (the default expert)": "hc-belief-20it",
     "TQC (faster)": "hc-belief-tqc-20it",
+    "SAC trained here, 60k steps (slower)": "hc-belief-trained0-20it",
 }
 
 
