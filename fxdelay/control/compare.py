@@ -450,6 +450,7 @@ def expert_speed_rows(root: Path) -> list[dict[str, Any]]:
             "returns": ret,
             "normalised": c.at(EXPERT_SPEED_BUDGET),
             "undelayed": {s: c.references[s]["undelayed"] for s in ret},
+            "final30": _final30(root / folder, c),
         }
         if rows:
             row["minus_first_return"] = paired_difference(ret, rows[0]["returns"])
@@ -476,8 +477,9 @@ def expert_speed_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
         f"| expert imitated ({EXPERT_SPEED_TASK}, DIDA with belief, "
         f"{EXPERT_SPEED_BUDGET // 1000}k own steps) | seeds | expert's undelayed return | "
         "DIDA's return (mean ± std) | normalised against its own expert | "
-        f"− {first}: return, paired (95 % t) | − {first}: normalised, paired (95 % t) | folder |",
-        "|---|---|---|---|---|---|---|---|",
+        f"− {first}: return, paired (95 % t) | − {first}: normalised, paired (95 % t) | "
+        "final policy on 30 test episodes, normalised | folder |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         m, sd = mean_std(list(r["returns"].values()))
@@ -485,9 +487,11 @@ def expert_speed_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
         ret = f"{m:,.0f}" + ("" if math.isnan(sd) else f" ± {sd:,.0f}")
         d_ret = _fmt_diff_return(r["minus_first_return"]) if "minus_first_return" in r else ""
         d_norm = _fmt_diff(r["minus_first_normalised"]) if "minus_first_normalised" in r else ""
+        f30 = r.get("final30")
         lines.append(
             f"| {r['expert']} | {len(r['returns'])} | {um:,.0f} | {ret} | "
-            f"{_fmt_ms(list(r['normalised'].values()))} | {d_ret} | {d_norm} | `{r['folder']}/` |"
+            f"{_fmt_ms(list(r['normalised'].values()))} | {d_ret} | {d_norm} | "
+            f"{_fmt_ms(list(f30.values())) if f30 else 'not run'} | `{r['folder']}/` |"
         )
     return "\n".join(lines) + "\n"
 

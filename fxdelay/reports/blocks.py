@@ -457,7 +457,7 @@ def control_expert_speed(results: Results) -> str:
 
 
 #: The committed ``diagnose profile`` folders of HalfCheetah, in the order they were run.
-HC_DIAGNOSTICS = ("control/hc-diagnostics", "control/hc-diagnostics-e")
+HC_DIAGNOSTICS = ("control/hc-diagnostics", "control/hc-diagnostics-e", "control/hc-diagnostics-d")
 
 
 def control_hc_diagnostics(results: Results) -> str:
