@@ -91,6 +91,36 @@ def test_rows_budgets_and_render(root: Path) -> None:
     assert "(beyond noise, 3 paired seeds)" in out["paragraph"]
 
 
+def test_a_longer_run_replaces_its_seeds_and_the_row_names_both_folders(root: Path) -> None:
+    """The 200k A-SAC run of seed 0 replaces seed 0 of the 3-seed 50k folder: the 50k row
+    keeps 3 seeds (seed 0 read from the longer run), the 200k row has that seed alone, and
+    each row names the folders its seeds came from."""
+    task = "HalfCheetah-v5-d5"
+    longer = [("a-sac", 0, k, k, v) for k, v in ((50_000, 30.0), (200_000, 70.0))]
+    _folder(root, "asac-HalfCheetah-v5-200000", task, longer, {0: REFS[0]})
+    asac = compare.load_comparison(root)[task]["A-SAC"]
+    # seed 0 from the longer run (30 -> 0.3), seeds 1 and 2 from the 50k folder (0.1 each)
+    assert asac.at(50_000) == pytest.approx({0: 0.3, 1: 0.1, 2: 0.1})
+    assert asac.at(200_000) == pytest.approx({0: 0.7})
+    rows = {
+        r["own_steps"]: r
+        for r in compare.equal_budget_rows(compare.load_comparison(root))
+        if r["method"] == "A-SAC"
+    }
+    assert rows[50_000]["folder"] == "asac-HalfCheetah-v5-200000/ + asac-HalfCheetah-v5-50000/"
+    assert rows[200_000]["folder"] == "asac-HalfCheetah-v5-200000/"
+    assert rows[200_000]["seeds"] == [0]
+    other = compare.Curves("x", "m-sac", {0: {1: 0.0}}, {0: REFS[0]}, 0)
+    with pytest.raises(ValueError, match="not a longer run"):
+        asac.replaced_by(other)
+
+
+def test_msac_joins_the_delay_sweep_at_asacs_budget() -> None:
+    assert compare.DELAY_BUDGETS["M-SAC"] == compare.DELAY_BUDGETS["A-SAC"] == 20_000
+    assert compare.delay_sources(10)["M-SAC"] == ("pendulum-delays-msac", "m-sac")
+    assert compare.delay_sources(5)["M-SAC"] == ("pendulum-dida", "m-sac")
+
+
 def test_variants_summary_pairs_each_variant_with_todays_dida(tmp_path: Path) -> None:
     task, budget = "Swimmer-v5-d5", 200_000
     today = [("dida", s, budget, budget, v) for s, v in ((0, 50.0), (1, 100.0), (2, 0.0))]

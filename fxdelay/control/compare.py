@@ -26,7 +26,7 @@ import csv
 import json
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -69,6 +69,13 @@ COMPARISON: dict[str, dict[str, tuple[str, str]]] = {
         "A-TRPO": ("trpo-Reacher-v5-200000", "a-trpo"),
         "M-TRPO": ("trpo-Reacher-v5-200000", "m-trpo"),
     },
+}
+#: Longer runs of a baseline on *some* of its seeds: per task and method label, folders whose
+#: seeds replace those of the :data:`COMPARISON` folder (same configuration, a larger
+#: ``--baseline-steps``). SAC to 200k own steps costs about an hour of a core per seed here,
+#: so the 200k runs arrive a seed at a time while the 3-seed 50k folder keeps the 50k row.
+LONGER_RUNS: dict[str, dict[str, tuple[str, ...]]] = {
+    "HalfCheetah-v5-d5": {"A-SAC": ("asac-HalfCheetah-v5-200000",)},
 }
 #: Per env id, the folder of DIDA's main run (what the published control blocks use).
 MAIN_DIDA: dict[str, str] = {
@@ -123,6 +130,7 @@ DELAY_BUDGETS: dict[str, int] = {
     "A-TRPO": DELAY_BUDGET,
     "M-TRPO": DELAY_BUDGET,
     "A-SAC": 20_000,
+    "M-SAC": 20_000,  # A-SAC's budget: the same fixed hyper-parameters and steps
 }
 DELAY_SWEEP_DELAYS: tuple[int, ...] = (0, 2, 5, 10, 15)
 
@@ -135,9 +143,11 @@ def delay_sources(delay: int) -> dict[str, tuple[str, str]]:
             "A-TRPO": ("trpo-Pendulum-v1-100000", "a-trpo"),
             "M-TRPO": ("trpo-Pendulum-v1-100000", "m-trpo"),
             "A-SAC": ("pendulum-dida", "a-sac"),
+            "M-SAC": ("pendulum-dida", "m-sac"),
         }
     return {m: ("pendulum-delays", m.lower()) for m in ("DIDA", "A-TRPO", "M-TRPO")} | {
-        "A-SAC": ("pendulum-delays-asac", "a-sac")
+        "A-SAC": ("pendulum-delays-asac", "a-sac"),
+        "M-SAC": ("pendulum-delays-msac", "m-sac"),
     }
 
 
@@ -150,6 +160,29 @@ class Curves:
     scores: Mapping[int, Mapping[int, float]]  # seed -> own steps -> score
     references: Mapping[int, Mapping[str, float]]  # seed -> undelayed/naive/random
     x_offset: int
+    #: seed -> folder where a seed comes from another folder than :attr:`folder`
+    seed_folders: Mapping[int, str] = field(default_factory=dict)
+
+    def folders(self, seeds: Sequence[int]) -> str:
+        """The folder(s) the given seeds were read from, as the tables name them."""
+        names = dict.fromkeys(self.seed_folders.get(s, self.folder) for s in sorted(seeds))
+        return " + ".join(f"{n}/" for n in names)
+
+    def replaced_by(self, longer: Curves) -> Curves:
+        """These curves with every seed of ``longer`` (a longer run of the same method and
+        configuration) taken from it instead; the references are per seed, so they move
+        with their seed."""
+        if longer.method != self.method or longer.x_offset != self.x_offset:
+            raise ValueError(f"{longer.folder} is not a longer run of {self.folder}")
+        seed_folders = dict(self.seed_folders) | {s: longer.folder for s in longer.scores}
+        return Curves(
+            self.folder,
+            self.method,
+            dict(self.scores) | dict(longer.scores),
+            dict(self.references) | dict(longer.references),
+            self.x_offset,
+            seed_folders,
+        )
 
     @property
     def seeds(self) -> list[int]:
@@ -239,6 +272,10 @@ def load_comparison(root: Path) -> dict[str, dict[str, Curves]]:
         got = {}
         for label, (folder, method) in methods.items():
             c = read_curves(root, folder, task, method)
+            for longer in LONGER_RUNS.get(task, {}).get(label, ()):
+                extra = read_curves(root, longer, task, method)
+                if extra is not None:
+                    c = extra if c is None else c.replaced_by(extra)
             if c is not None:
                 got[label] = c
         if got:
@@ -262,7 +299,7 @@ def equal_budget_rows(data: Mapping[str, Mapping[str, Curves]]) -> list[dict[str
                     "own_steps": budget,
                     "seeds": sorted(vals),
                     "normalised": vals,
-                    "folder": c.folder,
+                    "folder": c.folders(list(vals)),
                 }
                 if dida is not None and label != "DIDA":
                     row["dida_minus"] = paired_difference(dida.at(budget), vals)
@@ -280,7 +317,7 @@ def equal_budget_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
         diff = _fmt_diff(r["dida_minus"]) if "dida_minus" in r else ""
         lines.append(
             f"| {r['task']} | {r['own_steps']:,} | {r['method']} | {len(r['seeds'])} | "
-            f"{_fmt_ms(list(r['normalised'].values()))} | {diff} | `{r['folder']}/` |"
+            f"{_fmt_ms(list(r['normalised'].values()))} | {diff} | `{r['folder']}` |"
         )
     return "\n".join(lines) + "\n"
 
