@@ -164,6 +164,31 @@ def test_variants_are_also_paired_with_the_tasks_default(tmp_path: Path) -> None
     assert "| vs belief (c): +0.10 [" in md
 
 
+def test_long_study_rows_and_summary_are_per_budget(tmp_path: Path) -> None:
+    """The 500k study pairs belief with today's DIDA at 500k, in its own summary sentence
+    after the 200k one; the expert-speed folders are variants, never main runs."""
+    task = "HalfCheetah-v5-d5"
+    rows = [
+        ("dida", s, k, k, v) for k in (200_000, 500_000) for s, v in enumerate((50.0, 100.0, 0.0))
+    ]
+    _folder(tmp_path, "halfcheetah-dida", task, rows, REFS)
+    _folder(tmp_path, "hc-belief-20it", task, [r for r in rows if r[2] == 200_000], REFS)
+    long = [("dida", s, 500_000, 500_000, v) for s, v in enumerate((70.0, 120.0, 60.0))]
+    _folder(tmp_path, "hc-belief-50it", task, long, REFS)
+    got = compare.variant_rows(tmp_path)
+    assert [(r["variant"], r["budget"]) for r in got] == [
+        ("mse (today's DIDA)", 200_000),
+        ("belief (c)", 200_000),
+        ("mse (today's DIDA)", 500_000),
+        ("belief (c)", 500_000),
+    ]
+    assert got[3]["minus_today"]["mean"] == pytest.approx(0.2)
+    text = compare.variants_summary(got)
+    assert text.index("at 200k own steps") < text.index("**HalfCheetah-v5** at 500k own steps")
+    assert set(compare.EXPERT_SPEED.values()) <= set(compare.VARIANTS.values())
+    assert "belief (c) at 500k, HalfCheetah" in compare.VARIANTS
+
+
 def test_expert_speed_rows_normalise_each_run_by_its_own_expert(tmp_path: Path) -> None:
     """Variant (d): each run normalised against its own expert, the absolute returns and
     the normalised scores both paired with the first expert's run."""

@@ -104,20 +104,51 @@ VARIANT_STUDIES: dict[str, tuple[str, int, dict[str, str]]] = {
     "Reacher-v5-d5": ("reacher-mse-20it", 200_000, {"belief (c)": "reacher-belief-20it"}),
     "Walker2d-v5-d5": ("walker2d-dida", 200_000, {"belief (c)": "walker2d-belief-20it"}),
 }
+#: The best variant again at the issue's own budget (500k own steps, 50 iterations), against
+#: today's DIDA's main run at the same steps; these rows follow the studies above.
+VARIANT_LONG_STUDIES: dict[str, tuple[str, int, dict[str, str]]] = {
+    "HalfCheetah-v5-d5": ("halfcheetah-dida", 500_000, {"belief (c)": "hc-belief-50it"}),
+}
+#: Variant (d) of issue 22, the expert's speed: the same DIDA (HalfCheetah's default,
+#: belief) imitating each zoo expert, label -> folder, at the variant study's budget. Each
+#: run is normalised against its *own* expert; the absolute returns are compared too,
+#: since a faster expert can give a better delayed policy and a lower normalised score.
+EXPERT_SPEED_TASK, EXPERT_SPEED_BUDGET = "HalfCheetah-v5-d5", 200_000
+EXPERT_SPEED: dict[str, str] = {
+    "SAC (the default expert)": "hc-belief-20it",
+    "TQC (faster)": "hc-belief-tqc-20it",
+    "SAC trained here, 60k steps (slower)": "hc-belief-trained0-20it",
+}
+
+
 #: The label of each study's row that runs the task's default imitation step where that is
 #: not the paper's MSE (``dida.TASK_LOSS``): every other variant is also paired with it.
 VARIANT_DEFAULT: dict[str, str] = {"HalfCheetah-v5-d5": "belief (c)"}
-#: label -> folder of every variant run (they are never a task's main DIDA run), and of
+#: label -> folder of every variant run and expert-speed run (they are never a task's main
+#: DIDA run, and the expert-speed runs are normalised against another expert), and of
 #: today's DIDA rerun beside them where a study's base is not the main run
-VARIANTS: dict[str, str] = {
-    f"{label}, {task.split('-')[0]}": folder
-    for task, (_, _, vs) in VARIANT_STUDIES.items()
-    for label, folder in vs.items()
-} | {
-    f"mse rerun beside the variants (retrained expert), {task.split('-')[0]}": base
-    for task, (base, _, _) in VARIANT_STUDIES.items()
-    if base != MAIN_DIDA[task.rsplit("-d", 1)[0]]
-}
+VARIANTS: dict[str, str] = (
+    {
+        f"{label}, {task.split('-')[0]}": folder
+        for task, (_, _, vs) in VARIANT_STUDIES.items()
+        for label, folder in vs.items()
+    }
+    | {
+        f"{label} at {budget // 1000}k, {task.split('-')[0]}": folder
+        for task, (_, budget, vs) in VARIANT_LONG_STUDIES.items()
+        for label, folder in vs.items()
+    }
+    | {
+        f"belief (c) imitating {label}, {EXPERT_SPEED_TASK.split('-')[0]}": folder
+        for label, folder in EXPERT_SPEED.items()
+        if folder != VARIANT_STUDIES[EXPERT_SPEED_TASK][2]["belief (c)"]
+    }
+    | {
+        f"mse rerun beside the variants (retrained expert), {task.split('-')[0]}": base
+        for task, (base, _, _) in VARIANT_STUDIES.items()
+        if base != MAIN_DIDA[task.rsplit("-d", 1)[0]]
+    }
+)
 
 
 #: The Pendulum delay sweep: each method's return at its own fixed budget of own steps,
@@ -364,8 +395,9 @@ def variant_rows(root: Path) -> list[dict[str, Any]]:
     """Per :data:`VARIANT_STUDIES` task: today's DIDA and each imitation variant that ran,
     at the study's budget, paired by seed."""
     rows: list[dict[str, Any]] = []
-    for task, (base_folder, budget, variants) in VARIANT_STUDIES.items():
-        rows += _variant_rows(root, task, base_folder, budget, variants)
+    for studies in (VARIANT_STUDIES, VARIANT_LONG_STUDIES):
+        for task, (base_folder, budget, variants) in studies.items():
+            rows += _variant_rows(root, task, base_folder, budget, variants)
     return rows
 
 
@@ -442,33 +474,22 @@ def variants_summary(rows: Sequence[Mapping[str, Any]]) -> str:
     """One sentence per task of the variants table: each variant against today's DIDA at
     the study's budget, with its paired interval (for the README)."""
     parts = []
-    for task in dict.fromkeys(r["task"] for r in rows):
+    for task, budget in dict.fromkeys((r["task"], r["budget"]) for r in rows):
+        here = [r for r in rows if (r["task"], r["budget"]) == (task, budget)]
         bits = [
             f"{r['variant']} {_fmt_ms(list(r['normalised'].values()))} "
             f"({_seeds(len(r['normalised']))}), variant − today's DIDA "
             f"{_fmt_diff(r['minus_today'])}"
-            for r in rows
-            if r["task"] == task and "minus_today" in r
+            for r in here
+            if "minus_today" in r
         ]
-        today = next(r for r in rows if r["task"] == task and "minus_today" not in r)
+        today = next(r for r in here if "minus_today" not in r)
         parts.append(
             f"**{task.replace('-d5', '')}** at {today['budget'] // 1000}k own steps (today's "
             f"DIDA {_fmt_ms(list(today['normalised'].values()))}, "
             f"{_seeds(len(today['normalised']))}): " + "; ".join(bits) + "."
         )
     return " ".join(parts)
-
-
-#: Variant (d) of issue 22, the expert's speed: the same DIDA (HalfCheetah's default,
-#: belief) imitating each zoo expert, label -> folder, at the variant study's budget. Each
-#: run is normalised against its *own* expert; the absolute returns are compared too,
-#: since a faster expert can give a better delayed policy and a lower normalised score.
-EXPERT_SPEED_TASK, EXPERT_SPEED_BUDGET = "HalfCheetah-v5-d5", 200_000
-EXPERT_SPEED: dict[str, str] = {
-    "SAC (the default expert)": "hc-belief-20it",
-    "TQC (faster)": "hc-belief-tqc-20it",
-    "SAC trained here, 60k steps (slower)": "hc-belief-trained0-20it",
-}
 
 
 def expert_speed_rows(root: Path) -> list[dict[str, Any]]:
