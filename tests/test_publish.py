@@ -182,3 +182,32 @@ def test_hc_diagnostics_block_from_a_profile_file(tmp_path):
         "| a | 1 | 0.200 | 0.600 | 0.700 | 4.00 | 9.50 | not measured | `hc-diagnostics-e/` |" in md
     )
     assert "| b | 1 | 0.200 | 0.600 | 0.700 | 4.00 | 9.50 | 0.010, 0.250 |" in md
+
+
+def test_delay_sweep_folders_stay_out_of_the_delay_5_tables(tmp_path):
+    """A sweep at delays 0 and 10 beside a delay-5 run: the at-scale table and findings
+    read the delay-5 rows only (pooled, one seed would count once per delay and a delay-0
+    run would be paired with a delay-5 one)."""
+    from fxdelay.reports import blocks
+
+    cols = "env,delay,noise,method,seed,env_steps,final,final_normalised,expert_undelayed,expert_naive,random"
+    at5 = [
+        f"Pendulum-v1,5.0,,{m},{s},50000,-200,0.9,-150,-700,-1200"
+        for m in ("dida", "a-sac")
+        for s in (0, 1)
+    ]
+    sweep = [
+        f"Pendulum-v1,{d},,{m},{s},20000,-1000,0.1,-150,-900,-1200"
+        for d in (0.0, 10.0)
+        for m in ("dida", "a-sac")
+        for s in (0, 1)
+    ]
+    for folder, rows in (("pendulum-dida", at5), ("pendulum-delays", sweep)):
+        (tmp_path / "control" / folder).mkdir(parents=True)
+        (tmp_path / "control" / folder / "summary.csv").write_text("\n".join([cols, *rows]) + "\n")
+    r = publish.Results(tmp_path)
+    table = blocks.control_table(r)
+    assert "pendulum-delays/" not in table and "pendulum-dida/" in table
+    assert "| 2 |" in table  # 2 seeds per row, not 2 x 3 delays
+    findings = blocks.control_findings(r)
+    assert "paired on seeds 0, 1:" in findings and "seeds 0, 0" not in findings

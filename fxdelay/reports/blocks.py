@@ -272,7 +272,15 @@ _METHOD = {
 }
 
 
+#: The delay of the at-scale control tables (the paper's MuJoCo delay); the Pendulum delay
+#: sweep's other delays have their own block (``control.delays``).
+CONTROL_DELAY = 5.0
+
+
 def _control(results: Results) -> pd.DataFrame:
+    """Every sweep folder's summary rows at :data:`CONTROL_DELAY`. Rows at other delays are
+    left out: pooled with delay 5 they would count one seed once per delay and pair a
+    delay-0 run with a delay-5 one."""
     frames = []
     for f in results.glob("control/*/summary.csv"):
         d = pd.read_csv(f)
@@ -283,6 +291,7 @@ def _control(results: Results) -> pd.DataFrame:
 
         raise PublishError(f"no control/*/summary.csv under {results.root}")
     d = pd.concat(frames, ignore_index=True)
+    d = d[d["delay"] == CONTROL_DELAY].reset_index(drop=True)
     d["naive_normalised"] = (d["expert_naive"] - d["random"]) / (
         d["expert_undelayed"] - d["random"]
     )
