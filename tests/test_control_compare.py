@@ -243,3 +243,25 @@ def test_delay_rows_read_each_method_at_its_own_budget(tmp_path: Path) -> None:
     md = compare.delay_markdown(got)
     assert "| 2 | A-SAC | 20,000 | 3 | 50.0 ± 50.0 | 0.50 ± 0.00 | +0.40 [" in md
     assert "| 2 | DIDA | 100,000 | 3 |" in md
+
+
+def test_summary_states_the_last_budget_with_an_interval_and_a_longer_single_seed() -> None:
+    """A baseline with 3 seeds at 50k and 1 seed at 200k: the paragraph gives the 50k verdict
+    with its interval and the 200k one as a single seed, never the latter alone."""
+    task = "HalfCheetah-v5-d5"
+
+    def row(method: str, steps: int, vals: dict[int, float]) -> dict:
+        r: dict = {"task": task, "method": method, "own_steps": steps}
+        r |= {"seeds": sorted(vals), "normalised": vals}
+        return r
+
+    dida = {0: 0.3, 1: 0.35, 2: 0.25}
+    rows = [row("DIDA", 50_000, dida), row("DIDA", 200_000, {0: 0.4, 1: 0.42, 2: 0.41})]
+    a50 = row("A-SAC", 50_000, {0: 0.0, 1: 0.05, 2: 0.01})
+    a50["dida_minus"] = compare.paired_difference(dida, a50["normalised"])
+    a200 = row("A-SAC", 200_000, {0: 0.1})
+    a200["dida_minus"] = compare.paired_difference(rows[1]["normalised"], {0: 0.1})
+    text = compare.summary_paragraph({"equal_budget": [*rows, a50, a200]})
+    assert "A-SAC 0.02 ± 0.03 (3 seeds) against DIDA 0.30 ± 0.05 (3 seeds) at 50k" in text
+    assert "(beyond noise, 3 paired seeds); A-SAC 0.10 (1 seed) against DIDA 0.41" in text
+    assert text.endswith("at 200k own steps, DIDA − A-SAC +0.30 (1 seed, no interval).")

@@ -655,7 +655,9 @@ def plot_delays(rows: Sequence[Mapping[str, Any]], path: Path) -> Path:
 
 def summary_paragraph(payload: Mapping[str, Any]) -> str:
     """One paragraph (Markdown) of the equal-budget verdicts, from :func:`render`'s payload:
-    per task, at the largest budget both DIDA and a baseline reached, DIDA − baseline."""
+    per task and baseline, DIDA − baseline at the largest budget both reached with an
+    interval (at least 2 paired seeds), and also at the largest budget both reached at all
+    when that is larger (a longer run on fewer seeds is stated, never left out)."""
     by_key = {(r["task"], r["method"], r["own_steps"]): r for r in payload["equal_budget"]}
     parts = []
     for task in dict.fromkeys(r["task"] for r in payload["equal_budget"]):
@@ -670,14 +672,16 @@ def summary_paragraph(payload: Mapping[str, Any]) -> str:
             ]
             if not budgets:
                 continue
-            b = budgets[-1]
-            r, dr = by_key[(task, label, b)], by_key[(task, "DIDA", b)]
-            bits.append(
-                f"{label} {_fmt_ms(list(r['normalised'].values()))} ({len(r['seeds'])} seeds) "
-                f"against DIDA {_fmt_ms(list(dr['normalised'].values()))} "
-                f"({len(dr['seeds'])} seeds) at {b // 1000}k own steps, DIDA − {label} "
-                f"{_fmt_diff(r['dida_minus'])}"
-            )
+            with_interval = [b for b in budgets if "low" in by_key[(task, label, b)]["dida_minus"]]
+            shown = list(dict.fromkeys([*with_interval[-1:], budgets[-1]]))
+            for b in shown:
+                r, dr = by_key[(task, label, b)], by_key[(task, "DIDA", b)]
+                bits.append(
+                    f"{label} {_fmt_ms(list(r['normalised'].values()))} "
+                    f"({_seeds(len(r['seeds']))}) against DIDA "
+                    f"{_fmt_ms(list(dr['normalised'].values()))} ({_seeds(len(dr['seeds']))}) "
+                    f"at {b // 1000}k own steps, DIDA − {label} {_fmt_diff(r['dida_minus'])}"
+                )
         if bits:
             parts.append(f"**{task.replace('-d5', '')}** (delay 5): " + "; ".join(bits) + ".")
     head = (
