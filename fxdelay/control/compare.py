@@ -223,11 +223,13 @@ class Curves:
         r = self.references[seed]
         return (score - r["random"]) / (r["undelayed"] - r["random"])
 
+    def returns_at(self, steps: int) -> dict[int, float]:
+        """Raw score per seed at exactly ``steps`` own steps (seeds that reached it)."""
+        return {s: c[steps] for s, c in sorted(self.scores.items()) if steps in c}
+
     def at(self, steps: int) -> dict[int, float]:
         """Normalised score per seed at exactly ``steps`` own steps (seeds that reached it)."""
-        return {
-            s: self.normalised(s, c[steps]) for s, c in sorted(self.scores.items()) if steps in c
-        }
+        return {s: self.normalised(s, v) for s, v in self.returns_at(steps).items()}
 
     def last_steps(self) -> int:
         return min(max(c) for c in self.scores.values())
@@ -287,14 +289,16 @@ def _seeds(n: int) -> str:
     return f"{n} seed" + ("" if n == 1 else "s")
 
 
-def _fmt_diff(d: Mapping[str, Any]) -> str:
+def _fmt_diff(d: Mapping[str, Any], spec: str = "+.2f") -> str:
+    """A paired difference with its interval and verdict; ``spec`` formats the numbers
+    (``"+,.0f"`` for returns, the default for normalised scores)."""
     if "mean" not in d:
         return "no common seeds"
     if "low" not in d:
-        return f"{d['mean']:+.2f} (1 seed, no interval)"
+        return f"{d['mean']:{spec}} (1 seed, no interval)"
     verdict = "no detectable difference" if d["low"] <= 0 <= d["high"] else "beyond noise"
     n = f", {d['n']} paired seeds" if "n" in d else ""
-    return f"{d['mean']:+.2f} [{d['low']:+.2f}, {d['high']:+.2f}] ({verdict}{n})"
+    return f"{d['mean']:{spec}} [{d['low']:{spec}}, {d['high']:{spec}}] ({verdict}{n})"
 
 
 def load_comparison(root: Path) -> dict[str, dict[str, Curves]]:
@@ -501,7 +505,7 @@ def expert_speed_rows(root: Path) -> list[dict[str, Any]]:
         c = read_curves(root, folder, EXPERT_SPEED_TASK, "dida")
         if c is None or not c.at(EXPERT_SPEED_BUDGET):
             continue
-        ret = {s: v[EXPERT_SPEED_BUDGET] for s, v in c.scores.items() if EXPERT_SPEED_BUDGET in v}
+        ret = c.returns_at(EXPERT_SPEED_BUDGET)
         row: dict[str, Any] = {
             "expert": label,
             "folder": folder,
@@ -519,16 +523,6 @@ def expert_speed_rows(root: Path) -> list[dict[str, Any]]:
     return rows
 
 
-def _fmt_diff_return(d: Mapping[str, Any]) -> str:
-    if "low" not in d:
-        return f"{d.get('mean', float('nan')):+,.0f} ({d['n']} seed, no interval)"
-    verdict = "no detectable difference" if d["low"] <= 0 <= d["high"] else "beyond noise"
-    return (
-        f"{d['mean']:+,.0f} [{d['low']:+,.0f}, {d['high']:+,.0f}] ({verdict}, "
-        f"{d['n']} paired seeds)"
-    )
-
-
 def expert_speed_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
     first = rows[0]["expert"] if rows else ""
     lines = [
@@ -543,7 +537,7 @@ def expert_speed_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
         m, sd = mean_std(list(r["returns"].values()))
         um, _ = mean_std(list(r["undelayed"].values()))
         ret = f"{m:,.0f}" + ("" if math.isnan(sd) else f" ± {sd:,.0f}")
-        d_ret = _fmt_diff_return(r["minus_first_return"]) if "minus_first_return" in r else ""
+        d_ret = _fmt_diff(r["minus_first_return"], "+,.0f") if "minus_first_return" in r else ""
         d_norm = _fmt_diff(r["minus_first_normalised"]) if "minus_first_normalised" in r else ""
         f30 = r.get("final30")
         lines.append(
@@ -565,7 +559,7 @@ def delay_rows(root: Path) -> list[dict[str, Any]]:
             if c is None:
                 continue
             budget = DELAY_BUDGETS[label]
-            raw = {s: v[budget] for s, v in c.scores.items() if budget in v}
+            raw = c.returns_at(budget)
             if not raw:
                 continue
             rows.append(

@@ -141,7 +141,7 @@ def state_prediction_error(policy: Any, obs: np.ndarray, env: Any) -> np.ndarray
             return None
         s = pred.shape[1]
         true = torch.as_tensor(np.asarray(env.pending_states(), dtype=np.float32))[-len(pred) :]
-        true = (true.reshape(len(pred), s) - policy.in_mean[:s]) / policy.in_std[:s]
+        true = policy.standardise_state(true.reshape(len(pred), s))
         return ((pred - true) ** 2).mean(1).numpy()
 
 

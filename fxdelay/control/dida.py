@@ -218,6 +218,13 @@ class DelayedPolicy(nn.Module):
     def standardise(self, x: torch.Tensor) -> torch.Tensor:
         return (x - self.in_mean) / self.in_std
 
+    def standardise_state(self, s: torch.Tensor) -> torch.Tensor:
+        """True states (last axis: the state's size) in the units of the augmented state's
+        first block, the delayed state: the same distribution, so the same scaling (the
+        targets of the belief-type imitation steps and their diagnostics)."""
+        d = s.shape[-1]
+        return (s - self.in_mean[:d]) / self.in_std[:d]
+
     def raw_standardised(self, z: torch.Tensor) -> torch.Tensor:
         """:meth:`raw` on inputs already standardised (training standardises the buffer
         once per iteration instead of once per minibatch)."""

@@ -224,10 +224,10 @@ class BeliefImitation(Imitation):
 
     def loss(self, policy, z, y, extra):  # noqa: ANN001, ANN201 - see Imitation.loss
         h = policy.net(z)
-        n, s = policy.out_dim, self.state_dim
+        n = policy.out_dim
         a = torch.tanh(h[:, :n]) if policy.bounded else h[:, :n]
         # the true state in the delayed state's standardised units (same distribution)
-        target = (extra - policy.in_mean[:s]) / policy.in_std[:s]
+        target = policy.standardise_state(extra)
         return self.loss_fn(a, y) + self.weight * F.mse_loss(h[:, n:], target)
 
 
@@ -317,7 +317,7 @@ class RolloutImitation(Imitation):
         n, s = policy.out_dim, self.state_dim
         a = torch.tanh(h[:, :n]) if policy.bounded else h[:, :n]
         # every true intermediate state in the delayed state's standardised units
-        target = (extra.reshape(len(z), -1, s) - policy.in_mean[:s]) / policy.in_std[:s]
+        target = policy.standardise_state(extra.reshape(len(z), -1, s))
         pred = h[:, n:].reshape(len(z), -1, s)
         return self.loss_fn(a, y) + self.weight * F.mse_loss(pred, target)
 
