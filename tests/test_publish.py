@@ -172,16 +172,27 @@ def test_hc_diagnostics_block_from_a_profile_file(tmp_path):
         "mean_abs_action_expert": [0.8, 0.6],
         "speed_imitator_mean": 4.0,
         "speed_expert_undelayed_mean": 9.5,
+        "trial": "reports/ctrl/hc-x-50it/trials/HalfCheetah-v5-d5/dida/seed1",
     }
     folder = tmp_path / blocks.HC_DIAGNOSTICS[1]
     folder.mkdir(parents=True)
-    both = {"a": prof, "b": {**prof, "state_prediction_mse_per_step": [0.01, 0.25]}}
+    both = {
+        "a": prof,
+        "b": {**prof, "state_prediction_mse_per_step": [0.01, 0.25], "trial": "reports/rerun/gone"},
+    }
     (folder / "profiles.json").write_text(json.dumps(both))
+    # the profiled run's own steps come from its committed summary, for that seed
+    run = tmp_path / "control" / "hc-x-50it"
+    run.mkdir(parents=True)
+    (run / "summary.csv").write_text(
+        "method,seed,env_steps\ndida,0,200000\ndida,1,500000\nexpert,1,0\n"
+    )
     md = blocks.control_hc_diagnostics(publish.Results(tmp_path))
     assert (
-        "| a | 1 | 0.200 | 0.600 | 0.700 | 4.00 | 9.50 | not measured | `hc-diagnostics-e/` |" in md
+        "| a | 500,000 | 1 | 0.200 | 0.600 | 0.700 | 4.00 | 9.50 | not measured "
+        "| `hc-diagnostics-e/` |" in md
     )
-    assert "| b | 1 | 0.200 | 0.600 | 0.700 | 4.00 | 9.50 | 0.010, 0.250 |" in md
+    assert "| b | not committed | 1 | 0.200 | 0.600 | 0.700 | 4.00 | 9.50 | 0.010, 0.250 |" in md
 
 
 def test_delay_sweep_folders_stay_out_of_the_delay_5_tables(tmp_path):

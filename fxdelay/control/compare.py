@@ -104,10 +104,33 @@ VARIANT_STUDIES: dict[str, tuple[str, int, dict[str, str]]] = {
     "Reacher-v5-d5": ("reacher-mse-20it", 200_000, {"belief (c)": "reacher-belief-20it"}),
     "Walker2d-v5-d5": ("walker2d-dida", 200_000, {"belief (c)": "walker2d-belief-20it"}),
 }
-#: The best variant again at the issue's own budget (500k own steps, 50 iterations), against
-#: today's DIDA's main run at the same steps; these rows follow the studies above.
+#: Every variant again at the issue's own budget (500k own steps, 50 iterations, 3 seeds),
+#: against today's DIDA's main run at the same steps; these rows follow the studies above.
+#: ``hc-rollout-50it`` continued the three ``hc-rollout-20it`` trials from their iteration-20
+#: checkpoints (a checkpoint leaves the iteration count out of its identity, so this is the
+#: same run carried on); the others ran from scratch.
 VARIANT_LONG_STUDIES: dict[str, tuple[str, int, dict[str, str]]] = {
-    "HalfCheetah-v5-d5": ("halfcheetah-dida", 500_000, {"belief (c)": "hc-belief-50it"}),
+    "HalfCheetah-v5-d5": (
+        "halfcheetah-dida",
+        500_000,
+        {
+            "mse, rerun with this code (fused Adam)": "hc-mse-50it",
+            "critic (a)": "hc-critic-50it",
+            "gaussian (b)": "hc-gaussian-50it",
+            "belief (c)": "hc-belief-50it",
+            "rollout (e)": "hc-rollout-50it",
+        },
+    ),
+    "Walker2d-v5-d5": (
+        "walker2d-dida",
+        500_000,
+        {
+            "critic (a)": "walker2d-critic-50it",
+            "gaussian (b)": "walker2d-gaussian-50it",
+            "belief (c)": "walker2d-belief-50it",
+            "rollout (e)": "walker2d-rollout-50it",
+        },
+    ),
 }
 #: Variant (d) of issue 22, the expert's speed: the same DIDA (HalfCheetah's default,
 #: belief) imitating each zoo expert, label -> folder, at the variant study's budget. Each

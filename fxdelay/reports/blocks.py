@@ -10,6 +10,7 @@ interval, a spread over seeds is the sample std (ddof = 1), one seed says "1 see
 from __future__ import annotations
 
 import re
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -466,7 +467,24 @@ def control_expert_speed(results: Results) -> str:
 
 
 #: The committed ``diagnose profile`` folders of HalfCheetah, in the order they were run.
-HC_DIAGNOSTICS = ("control/hc-diagnostics", "control/hc-diagnostics-e", "control/hc-diagnostics-d")
+HC_DIAGNOSTICS = (
+    "control/hc-diagnostics",
+    "control/hc-diagnostics-e",
+    "control/hc-diagnostics-d",
+    "control/hc-diagnostics-500k",
+)
+
+
+def _profiled_steps(results: Results, trial: str, seed: int) -> str:
+    """The own env steps a profiled policy had learnt from, read from the ``summary.csv`` of
+    the committed copy of its run (``reports/<run kind>/<folder>/trials/...`` ->
+    ``control/<folder>/``): profiles at 200k and at 500k sit in one table."""
+    rel = f"control/{Path(trial).parts[2]}/summary.csv"
+    if not results.exists(rel):
+        return "not committed"
+    d = results.csv(rel)
+    steps = d.loc[(d["method"] == "dida") & (d["seed"] == seed), "env_steps"]
+    return f"{int(steps.iloc[0]):,}" if len(steps) else "not committed"
 
 
 def control_hc_diagnostics(results: Results) -> str:
@@ -482,6 +500,7 @@ def control_hc_diagnostics(results: Results) -> str:
             rows.append(
                 [
                     label,
+                    _profiled_steps(results, p["trial"], p["seed"]),
                     f"{p['seed']}",
                     f"{np.mean(p['imitation_mse_per_dim']):.3f}",
                     f"{np.mean(p['mean_abs_action_imitator']):.3f}",
@@ -493,7 +512,8 @@ def control_hc_diagnostics(results: Results) -> str:
                 ]
             )
     head = [
-        "imitator (HalfCheetah-v5, delay 5, 200k own steps)",
+        "imitator (HalfCheetah-v5, delay 5)",
+        "own env steps of the profiled policy",
         "seed",
         "imitation MSE (mean over action dims)",
         "mean abs action, imitator",
