@@ -27,8 +27,10 @@ _PACKAGES = (
     "xgboost",
     "scikit-learn",
     "gymnasium",
+    "mujoco",  # MuJoCo tasks' returns are chaotic in the simulator's last bits (docs/control.md)
     "torch",
     "stable-baselines3",
+    "sb3-contrib",
     "matplotlib",
 )
 

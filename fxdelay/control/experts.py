@@ -281,11 +281,21 @@ def expert_scores(
         n_episodes=n_episodes,
         seed=seed,
     )
+    rand = random_scores(task, n_episodes=n_episodes, seed=seed)
+    return {"undelayed": undelayed, "naive": naive, "random": rand}
+
+
+def random_scores(task: TaskSpec, *, n_episodes: int, seed: int) -> list[float]:
+    """Test returns of uniform random actions, undelayed: the floor of the normalised score.
+
+    Its own function because it needs no expert: it depends on the env, numpy's sampling
+    and the simulator alone, so it is the part of the references that reproduces bit for
+    bit on any machine with the same libraries (``tests/test_control_references.py``).
+    """
     probe = make_base_env(task.env_id)
-    rand = evaluate(
+    return evaluate(
         lambda: make_delayed_env(task, delay=0),
         random_policy(probe.action_space, seed),
         n_episodes=n_episodes,
         seed=seed,
     )
-    return {"undelayed": undelayed, "naive": naive, "random": rand}

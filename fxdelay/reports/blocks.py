@@ -510,6 +510,77 @@ def control_hc_diagnostics(results: Results) -> str:
     )
 
 
+#: The reference folder measured under the pinned libraries (``expert eval``, 3 seeds), and
+#: the task and expert whose committed folders are re-normalised with it.
+REFERENCES_FRESH = "refs-mujoco-4.2.0"
+
+
+def control_references(results: Results) -> str:
+    """Which committed folders carry which references (copied trials share one set), and
+    what the published HalfCheetah normalised scores become with today's measurement."""
+    from fxdelay.control import references as refs
+
+    root = results.root / "control"
+    sets = refs.reference_sets(root)
+    rows = []
+    for s in sets:
+        seed0 = min(s.returns)
+        rows.append(
+            [
+                s.task,
+                s.expert,
+                " / ".join(f"{s.mean(seed0, r):.1f}" for r in refs.REFERENCES) + f" (seed {seed0})",
+                ", ".join(str(k) for k in sorted(s.returns)),
+                s.first,
+                ", ".join(sorted(s.mujoco)),
+                ", ".join(f"`{f}/`" for f in refs.same_random(s, sets)) or "none",
+                ", ".join(f"`{f}/`" for f in s.folders),
+            ]
+        )
+    head = [
+        "task",
+        "expert",
+        "references: undelayed / naive / random (mean of 10 test episodes)",
+        "seeds",
+        "first committed",
+        "MuJoCo recorded",
+        "same random episodes, bit for bit, as",
+        "folders carrying this set",
+    ]
+    fresh = REFERENCES_FRESH
+    change = [
+        [
+            f"`{r['folder']}/`",
+            r["method"],
+            ", ".join(str(k) for k in r["seeds"]),
+            f"{r['own']:.3f}",
+            f"{r['fresh']:.3f}",
+            f"{r['fresh'] - r['own']:+.3f}",
+        ]
+        for r in refs.renormalised_rows(root, fresh)
+    ]
+    head2 = [
+        "folder",
+        "final of",
+        "seeds",
+        "normalised, folder's references (mean over seeds)",
+        f"normalised, `{fresh}/` references",
+        "change",
+    ]
+    return (
+        md_table(head, rows)
+        + "\n\nOne row per distinct measurement (every episode's return equal, seed by seed); "
+        "a folder listed with others holds copies of the first one's `expert` trials "
+        '(`run_ctrl.sh`\'s `seed_refs`). "same random" names the sets whose random-action '
+        "episodes are identical to this one's: the random reference needs no expert, so it "
+        "depends on the simulator alone.\n\n"
+        + md_table(head2, change)
+        + f"\n\nEvery committed HalfCheetah zoo-SAC folder re-normalised, seed by seed, with "
+        f'the references of `{fresh}/` (measured under the pinned MuJoCo); "expert naive" '
+        "is the expert acting on the delayed state, each side with its own measurement."
+    )
+
+
 def control_comparison_summary(results: Results) -> str:
     """The one-paragraph verdict of the equal-budget comparison, per task and baseline."""
     from fxdelay.control import compare

@@ -103,6 +103,7 @@ BLOCKS: dict[str, Renderer] = {
     "control.expert_speed": blocks.control_expert_speed,
     "control.hc_diagnostics": blocks.control_hc_diagnostics,
     "control.comparison_summary": blocks.control_comparison_summary,
+    "control.references": blocks.control_references,
     "bench.summary": blocks.bench_summary,
     "imitators.cost": blocks.imitators_cost,
     "learning.headline": blocks.learning_headline,

@@ -1,0 +1,175 @@
+"""Which committed control folders carry which references, and what a re-measurement moves.
+
+Every normalised control score is ``(score - random) / (undelayed expert - random)`` with the
+references of its own folder's ``expert`` trials (:func:`fxdelay.control.experiments.aggregate`),
+and ``run_ctrl.sh`` copies the committed reference trials of a task into a new folder
+instead of measuring them again. So many folders carry one measurement, made once under
+the libraries and machine of that day. A MuJoCo task's 1,000-step return is chaotic in the
+simulator's last bits: a MuJoCo release (4.0.1 -> 4.1.0 moved HalfCheetah's random
+reference) or another CPU's float32 kernels (the expert's actions) re-draws the references
+without any change to the protocol. This module makes that visible from the committed files
+alone; the published block ``control.references`` (docs/control.md) renders it:
+
+* :func:`reference_sets`: per task and expert, each distinct set of references (exact
+  floats of every test episode), the folders carrying it, when it was first committed,
+  the MuJoCo version its folder recorded, and which other sets share its random episodes
+  bit for bit (the random reference needs no expert, so it depends on the simulator alone);
+* :func:`renormalised_rows`: the committed folders' final normalised scores recomputed with
+  another reference set of the same task and expert (a fresh measurement), and the change.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+REFERENCES = ("undelayed", "naive", "random")
+
+
+@dataclass
+class ReferenceSet:
+    """One measurement of a task's references: per seed, every test episode's return."""
+
+    task: str
+    expert: str
+    returns: dict[int, dict[str, tuple[float, ...]]]
+    folders: list[str] = field(default_factory=list)
+    created: list[str] = field(default_factory=list)
+    mujoco: set[str] = field(default_factory=set)
+
+    def mean(self, seed: int, ref: str) -> float:
+        return float(np.mean(self.returns[seed][ref]))
+
+    @property
+    def first(self) -> str:
+        return min(self.created) if self.created else "?"
+
+
+def _expert_label(spec: Mapping[str, Any]) -> str:
+    e = spec["expert"]
+    return f"{e['kind']} {e['algo']}" if e["kind"] == "zoo" else f"trained sac seed {e['seed']}"
+
+
+def _read_trials(folder: Path) -> dict[tuple[str, str], dict[int, dict[str, tuple[float, ...]]]]:
+    out: dict[tuple[str, str], dict[int, dict[str, tuple[float, ...]]]] = {}
+    for res in sorted(folder.glob("trials/*/expert/seed*/result.json")):
+        d = json.loads(res.read_text())
+        task = res.parents[2].name
+        seed = int(d["spec"]["seed"])
+        rets = d["detail"]["returns"]
+        key = (task, _expert_label(d["spec"]))
+        out.setdefault(key, {})[seed] = {r: tuple(rets[r]) for r in REFERENCES}
+    return out
+
+
+def _manifest(folder: Path) -> dict[str, Any]:
+    p = folder / "manifest.json"
+    return json.loads(p.read_text()) if p.is_file() else {}
+
+
+def reference_sets(root: Path) -> list[ReferenceSet]:
+    """Every distinct reference measurement under ``root`` (``docs/results/control``).
+
+    Two folders carry the same set when every seed they both have holds the same returns,
+    episode by episode, exactly (a copied trial); the set keeps the union of their seeds.
+    """
+    sets: list[ReferenceSet] = []
+    folders = [p for p in root.iterdir() if (p / "trials").is_dir()]
+    # oldest first, so each set's first folder is the one that measured it
+    for _, folder in sorted((_manifest(p).get("created_utc", "~"), p) for p in folders):
+        man = _manifest(folder)
+        for (task, expert), by_seed in _read_trials(folder).items():
+            match = None
+            for s in sets:
+                common = set(s.returns) & set(by_seed)
+                if s.task == task and s.expert == expert and common:
+                    if all(s.returns[k] == by_seed[k] for k in common):
+                        match = s
+                        break
+            if match is None:
+                match = ReferenceSet(task, expert, {})
+                sets.append(match)
+            for k, v in by_seed.items():
+                match.returns.setdefault(k, v)
+            match.folders.append(folder.name)
+            if man.get("created_utc"):
+                match.created.append(man["created_utc"][:10])
+            match.mujoco.add(man.get("versions", {}).get("mujoco", "not recorded"))
+    return sorted(sets, key=lambda s: (s.task, s.expert, s.first))
+
+
+def same_random(s: ReferenceSet, others: Sequence[ReferenceSet]) -> list[str]:
+    """First folders of the other sets of ``s``'s task whose random episodes equal ``s``'s
+    on every common seed (the same simulator, whatever the expert or the machine)."""
+    out = []
+    for o in others:
+        if o.task != s.task or (o.expert, o.folders) == (s.expert, s.folders):
+            continue
+        common = set(o.returns) & set(s.returns)
+        if common and all(o.returns[k]["random"] == s.returns[k]["random"] for k in common):
+            out.append(o.folders[0])
+    return out
+
+
+def _summary_rows(folder: Path) -> list[dict[str, str]]:
+    p = folder / "summary.csv"
+    if not p.is_file():
+        return []
+    with p.open() as f:
+        return list(csv.DictReader(f))
+
+
+def renormalised_rows(root: Path, fresh: str) -> list[dict[str, Any]]:
+    """Each folder's final normalised scores with its own references and with ``fresh``'s.
+
+    ``fresh`` names a folder holding only expert trials (a new measurement). For every other
+    folder of the same task and expert whose references differ, each method's mean final
+    normalised score over the seeds ``fresh`` also has is recomputed with ``fresh``'s
+    per-seed references; ``naive`` is the expert acting naively, normalised the same way.
+    """
+    sets = reference_sets(root)
+    found = [s for s in sets if fresh in s.folders]
+    if not found:
+        raise FileNotFoundError(f"no expert trials in {root / fresh}: measure them first")
+    new = found[0]
+    rows = []
+    for s in sets:
+        if s is new or s.task != new.task or s.expert != new.expert:
+            continue
+        for name in s.folders:
+            by_method: dict[str, dict[int, float]] = {}
+            for r in _summary_rows(root / name):
+                if r["env"] + "-d" + f"{float(r['delay']):g}" != s.task or r["noise"]:
+                    continue
+                by_method.setdefault(r["method"], {})[int(r["seed"])] = float(r["final"])
+            naive = {k: s.mean(k, "naive") for k in s.returns}
+            for method, finals in [*sorted(by_method.items()), ("expert naive", naive)]:
+                seeds = sorted(set(finals) & set(new.returns) & set(s.returns))
+                if not seeds or (method == "expert naive" and name != s.folders[0]):
+                    continue
+
+                def norm(v: float, refs: ReferenceSet, k: int) -> float:
+                    u, r = refs.mean(k, "undelayed"), refs.mean(k, "random")
+                    return (v - r) / (u - r)
+
+                own = [norm(finals[k], s, k) for k in seeds]
+                if method == "expert naive":
+                    again = [norm(new.mean(k, "naive"), new, k) for k in seeds]
+                else:
+                    again = [norm(finals[k], new, k) for k in seeds]
+                rows.append(
+                    {
+                        "folder": name,
+                        "method": method,
+                        "seeds": seeds,
+                        "own": float(np.mean(own)),
+                        "fresh": float(np.mean(again)),
+                    }
+                )
+    return rows
