@@ -34,37 +34,38 @@ REFERENCES = ("undelayed", "naive", "random")
 
 @dataclass
 class ReferenceSet:
-    """One measurement of a task's references: per seed, every test episode's return."""
+    """One measurement of a task's references: per seed, the mean test return of each."""
 
     task: str
     expert: str
-    returns: dict[int, dict[str, tuple[float, ...]]]
+    returns: dict[int, dict[str, float]]
     folders: list[str] = field(default_factory=list)
     created: list[str] = field(default_factory=list)
     mujoco: set[str] = field(default_factory=set)
 
     def mean(self, seed: int, ref: str) -> float:
-        return float(np.mean(self.returns[seed][ref]))
+        return self.returns[seed][ref]
 
     @property
     def first(self) -> str:
         return min(self.created) if self.created else "?"
 
 
-def _expert_label(spec: Mapping[str, Any]) -> str:
-    e = spec["expert"]
+def _expert_label(e: Mapping[str, Any]) -> str:
     return f"{e['kind']} {e['algo']}" if e["kind"] == "zoo" else f"trained sac seed {e['seed']}"
 
 
-def _read_trials(folder: Path) -> dict[tuple[str, str], dict[int, dict[str, tuple[float, ...]]]]:
-    out: dict[tuple[str, str], dict[int, dict[str, tuple[float, ...]]]] = {}
-    for res in sorted(folder.glob("trials/*/expert/seed*/result.json")):
+def _read_references(folder: Path) -> dict[tuple[str, str], dict[int, dict[str, float]]]:
+    """Per (task, expert) of a sweep folder, per seed, its references (each task's
+    ``results.json``, which the sweep writes from its ``expert`` trials)."""
+    out: dict[tuple[str, str], dict[int, dict[str, float]]] = {}
+    for res in sorted(folder.glob("*/results.json")):
         d = json.loads(res.read_text())
-        task = res.parents[2].name
-        seed = int(d["spec"]["seed"])
-        rets = d["detail"]["returns"]
-        key = (task, _expert_label(d["spec"]))
-        out.setdefault(key, {})[seed] = {r: tuple(rets[r]) for r in REFERENCES}
+        refs = d["references"]
+        out[(res.parent.name, _expert_label(d["expert"]))] = {
+            int(seed): {r: float(refs[r][i]) for r in REFERENCES}
+            for i, seed in enumerate(d["seeds"])
+        }
     return out
 
 
@@ -76,15 +77,16 @@ def _manifest(folder: Path) -> dict[str, Any]:
 def reference_sets(root: Path) -> list[ReferenceSet]:
     """Every distinct reference measurement under ``root`` (``docs/results/control``).
 
-    Two folders carry the same set when every seed they both have holds the same returns,
-    episode by episode, exactly (a copied trial); the set keeps the union of their seeds.
+    Two folders carry the same set when every seed they both have holds the same three
+    references to the last bit (copied trials: a mean of 10 chaotic returns never repeats
+    otherwise); the set keeps the union of their seeds.
     """
     sets: list[ReferenceSet] = []
-    folders = [p for p in root.iterdir() if (p / "trials").is_dir()]
+    folders = [p for p in root.iterdir() if any(p.glob("*/results.json"))]
     # oldest first, so each set's first folder is the one that measured it
     for _, folder in sorted((_manifest(p).get("created_utc", "~"), p) for p in folders):
         man = _manifest(folder)
-        for (task, expert), by_seed in _read_trials(folder).items():
+        for (task, expert), by_seed in _read_references(folder).items():
             match = None
             for s in sets:
                 common = set(s.returns) & set(by_seed)
@@ -105,8 +107,9 @@ def reference_sets(root: Path) -> list[ReferenceSet]:
 
 
 def same_random(s: ReferenceSet, others: Sequence[ReferenceSet]) -> list[str]:
-    """First folders of the other sets of ``s``'s task whose random episodes equal ``s``'s
-    on every common seed (the same simulator, whatever the expert or the machine)."""
+    """First folders of the other sets of ``s``'s task whose random reference equals ``s``'s
+    to the last bit on every common seed (the same simulator, whatever the expert or the
+    machine)."""
     out = []
     for o in others:
         if o.task != s.task or (o.expert, o.folders) == (s.expert, s.folders):
@@ -148,6 +151,8 @@ def renormalised_rows(root: Path, fresh: str) -> list[dict[str, Any]]:
                 if r["env"] + "-d" + f"{float(r['delay']):g}" != s.task or r["noise"]:
                     continue
                 by_method.setdefault(r["method"], {})[int(r["seed"])] = float(r["final"])
+            if not by_method:  # a folder of references only (another measurement)
+                continue
             naive = {k: s.mean(k, "naive") for k in s.returns}
             for method, finals in [*sorted(by_method.items()), ("expert naive", naive)]:
                 seeds = sorted(set(finals) & set(new.returns) & set(s.returns))

@@ -515,6 +515,10 @@ def control_hc_diagnostics(results: Results) -> str:
 REFERENCES_FRESH = "refs-mujoco-4.2.0"
 
 
+def _signed3(x: float) -> str:
+    return "0.000" if abs(x) < 5e-4 else f"{x:+.3f}"
+
+
 def control_references(results: Results) -> str:
     """Which committed folders carry which references (copied trials share one set), and
     what the published HalfCheetah normalised scores become with today's measurement."""
@@ -544,10 +548,11 @@ def control_references(results: Results) -> str:
         "seeds",
         "first committed",
         "MuJoCo recorded",
-        "same random episodes, bit for bit, as",
+        "same random reference, to the last bit, as",
         "folders carrying this set",
     ]
     fresh = REFERENCES_FRESH
+    renorm = refs.renormalised_rows(root, fresh)
     change = [
         [
             f"`{r['folder']}/`",
@@ -555,9 +560,9 @@ def control_references(results: Results) -> str:
             ", ".join(str(k) for k in r["seeds"]),
             f"{r['own']:.3f}",
             f"{r['fresh']:.3f}",
-            f"{r['fresh'] - r['own']:+.3f}",
+            _signed3(r["fresh"] - r["own"]),
         ]
-        for r in refs.renormalised_rows(root, fresh)
+        for r in renorm
     ]
     head2 = [
         "folder",
@@ -567,17 +572,19 @@ def control_references(results: Results) -> str:
         f"normalised, `{fresh}/` references",
         "change",
     ]
+    biggest = max((abs(r["fresh"] - r["own"]) for r in renorm), default=0.0)
     return (
         md_table(head, rows)
-        + "\n\nOne row per distinct measurement (every episode's return equal, seed by seed); "
+        + "\n\nOne row per distinct measurement (every seed's three references equal to the last bit); "
         "a folder listed with others holds copies of the first one's `expert` trials "
-        '(`run_ctrl.sh`\'s `seed_refs`). "same random" names the sets whose random-action '
-        "episodes are identical to this one's: the random reference needs no expert, so it "
-        "depends on the simulator alone.\n\n"
+        '(`run_ctrl.sh`\'s `seed_refs`). "same random" names the sets whose random '
+        "reference is this one's on every common seed: it needs no expert, so it depends on "
+        "the simulator alone.\n\n"
         + md_table(head2, change)
         + f"\n\nEvery committed HalfCheetah zoo-SAC folder re-normalised, seed by seed, with "
         f'the references of `{fresh}/` (measured under the pinned MuJoCo); "expert naive" '
-        "is the expert acting on the delayed state, each side with its own measurement."
+        "is the expert acting on the delayed state, each side with its own measurement. "
+        f"Largest change: {biggest:.3f}."
     )
 
 
