@@ -137,31 +137,28 @@ def test_variants_summary_pairs_each_variant_with_todays_dida(tmp_path: Path) ->
     assert text.endswith("(no detectable difference, 3 paired seeds).")
 
 
-def test_variants_are_also_paired_with_the_tasks_default(tmp_path: Path) -> None:
-    """On HalfCheetah, where belief is the default (``dida.TASK_LOSS``), every other variant
-    is paired with belief as well as with today's DIDA; belief's own row is not."""
-    from fxdelay.control.dida import TASK_LOSS
-
-    for task, label in compare.VARIANT_DEFAULT.items():
-        assert label.split()[0] == TASK_LOSS[task.split("-v")[0]]
+def test_variants_are_also_paired_with_the_studys_best(tmp_path: Path) -> None:
+    """Every variant but the study's best (highest mean; here belief, although rollout has
+    the higher seed 0) is paired with the best as well as with today's DIDA."""
     task, budget = "HalfCheetah-v5-d5", 200_000
 
     def runs(*vals: float) -> list[tuple]:
         return [("dida", s, budget, budget, v) for s, v in enumerate(vals)]
 
-    # normalised with REFS: today 0.5, 0.5, 0.5; belief 0.6, 0.6, 0.6; rollout 0.7, 0.6, 0.8
+    # normalised with REFS: today 0.5, 0.5, 0.5; belief 0.6, 0.6, 0.6; rollout 0.7, 0.4, 0.5
     _folder(tmp_path, "halfcheetah-dida", task, runs(50.0, 100.0, 0.0), REFS)
     _folder(tmp_path, "hc-belief-20it", task, runs(60.0, 120.0, 20.0), REFS)
-    _folder(tmp_path, "hc-rollout-20it", task, runs(70.0, 120.0, 60.0), REFS)
+    _folder(tmp_path, "hc-rollout-20it", task, runs(70.0, 80.0, 0.0), REFS)
     rows = compare.variant_rows(tmp_path)
     assert [r["variant"] for r in rows] == ["mse (today's DIDA)", "belief (c)", "rollout (e)"]
-    assert "minus_default" not in rows[1]
-    d = rows[2]["minus_default"]
-    assert (d["n"], d["mean"]) == (3, pytest.approx(0.1))
-    assert rows[2]["minus_today"]["mean"] == pytest.approx(0.2)
+    assert "minus_best" not in rows[1]
+    assert rows[2]["best"] == "belief (c)"
+    d = rows[2]["minus_best"]
+    assert (d["n"], d["mean"]) == (3, pytest.approx(-0.2 / 3))
+    assert rows[2]["minus_today"]["mean"] == pytest.approx(0.1 / 3)
     md = compare.variants_markdown(rows)
-    assert "| rollout (e) | 3 | 0.70 ± 0.10 | +0.20 [" in md
-    assert "| vs belief (c): +0.10 [" in md
+    assert "| rollout (e) | 3 | 0.53 ± 0.15 | +0.03 [" in md
+    assert "| vs belief (c): -0.07 [" in md
 
 
 def test_long_study_rows_and_summary_are_per_budget(tmp_path: Path) -> None:

@@ -190,14 +190,17 @@ def test_fast_expert_matches_sb3_predict() -> None:
     assert np.allclose(expert.predict_batch(obs), slow, atol=1e-6)
 
 
-def test_task_default_imitation_step() -> None:
-    """HalfCheetah's default is the belief variant (issue 22's rule); every other task keeps
-    the paper's MSE, and an explicit loss (``--loss mse``) wins over the task's default."""
-    from fxdelay.control.dida import TASK_LOSS
+def test_task_default_imitation_step(monkeypatch: pytest.MonkeyPatch) -> None:
+    """No variant has met issue 22's rule at the main runs' budget, so every task runs the
+    paper's DIDA by default; a task entry in ``TASK_LOSS`` is what ``for_task`` reads, for
+    that task family only, and an explicit loss (``--loss mse``) wins over it."""
+    from fxdelay.control import dida
 
-    assert TASK_LOSS == {"HalfCheetah": "belief"}
+    assert dida.TASK_LOSS == {}
+    for env_id in ("Pendulum-v1", "HalfCheetah-v5", "Walker2d-v5", "Swimmer-v5", "Reacher-v5"):
+        assert DIDAConfig.for_task(env_id).loss is None
+    monkeypatch.setitem(dida.TASK_LOSS, "HalfCheetah", "belief")
     assert DIDAConfig.for_task("HalfCheetah-v5").loss == "belief"
     assert DIDAConfig.for_task("HalfCheetah-v5", loss="mse").loss == "mse"
     assert DIDAConfig.for_task("HalfCheetah-v5", loss=None).loss == "belief"
-    for env_id in ("Pendulum-v1", "Walker2d-v5", "Swimmer-v5", "Reacher-v5"):
-        assert DIDAConfig.for_task(env_id).loss is None
+    assert DIDAConfig.for_task("Walker2d-v5").loss is None

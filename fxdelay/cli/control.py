@@ -122,8 +122,9 @@ def _dida_args(p: argparse.ArgumentParser) -> None:
         "normalised Q at the true state), gaussian (KL to the expert's SAC Gaussian), belief "
         "(an auxiliary prediction of the true state, fed to the actor), rollout (a one-step "
         "model rolled along the pending actions, fitted to every true intermediate state; "
-        "the actor reads its last prediction) (default: belief on HalfCheetah, where it beat "
-        "mse beyond noise; mse, the paper's, elsewhere)",
+        "the actor reads its last prediction) (default: mse, the paper's, on every task: no "
+        "variant beat it beyond noise at 500k own steps; belief is the best variant, see "
+        "docs/control.md)",
     )
     g.add_argument(
         "--loss-weight",

@@ -114,7 +114,6 @@ VARIANT_LONG_STUDIES: dict[str, tuple[str, int, dict[str, str]]] = {
         "halfcheetah-dida",
         500_000,
         {
-            "mse, rerun with this code (fused Adam)": "hc-mse-50it",
             "critic (a)": "hc-critic-50it",
             "gaussian (b)": "hc-gaussian-50it",
             "belief (c)": "hc-belief-50it",
@@ -144,9 +143,6 @@ EXPERT_SPEED: dict[str, str] = {
 }
 
 
-#: The label of each study's row that runs the task's default imitation step where that is
-#: not the paper's MSE (``dida.TASK_LOSS``): every other variant is also paired with it.
-VARIANT_DEFAULT: dict[str, str] = {"HalfCheetah-v5-d5": "belief (c)"}
 #: label -> folder of every variant run and expert-speed run (they are never a task's main
 #: DIDA run, and the expert-speed runs are normalised against another expert), and of
 #: today's DIDA rerun beside them where a study's base is not the main run
@@ -455,10 +451,13 @@ def _variant_rows(
         )
     if not found:
         return rows
-    default = next((r for r in found if r["variant"] == VARIANT_DEFAULT.get(task)), None)
+    # the study's best variant (highest mean), read from the data rather than named: every
+    # other variant is also paired with it, which says whether the ranking is beyond noise
+    best = max(found, key=lambda r: float(np.mean(list(r["normalised"].values()))))
     for r in found:
-        if default is not None and r is not default:
-            r["minus_default"] = paired_difference(r["normalised"], default["normalised"])
+        if len(found) > 1 and r is not best:
+            r["best"] = best["variant"]
+            r["minus_best"] = paired_difference(r["normalised"], best["normalised"])
     today = {**common, "variant": "mse (today's DIDA)", "folder": base.folder, "normalised": ref}
     return [today, *found]
 
@@ -478,20 +477,18 @@ def variants_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
     lines = [
         "| task, delay 5 | own env steps (budget of this row) | imitation step | seeds | "
         "normalised (10 test episodes, mean ± std) | variant − today's DIDA, paired (95 % t) "
-        "| variant − the task's default where that is a variant, paired (95 % t) "
+        "| variant − the study's best variant (highest mean), paired (95 % t) "
         "| final policy on 30 test episodes, normalised | folder |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         diff = _fmt_diff(r["minus_today"]) if "minus_today" in r else ""
-        vs_default = ""
-        if "minus_default" in r:
-            vs_default = f"vs {VARIANT_DEFAULT[r['task']]}: {_fmt_diff(r['minus_default'])}"
+        vs_best = f"vs {r['best']}: {_fmt_diff(r['minus_best'])}" if "minus_best" in r else ""
         f30 = r.get("final30")
         f30s = _fmt_ms(list(f30.values())) if f30 else "not run"
         lines.append(
             f"| {r['task']} | {r['budget']:,} | {r['variant']} | {len(r['normalised'])} | "
-            f"{_fmt_ms(list(r['normalised'].values()))} | {diff} | {vs_default} | {f30s} | "
+            f"{_fmt_ms(list(r['normalised'].values()))} | {diff} | {vs_best} | {f30s} | "
             f"`{r['folder']}/` |"
         )
     return "\n".join(lines) + "\n"

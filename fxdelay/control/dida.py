@@ -50,11 +50,13 @@ MUJOCO_ARCH = (100, 100, 100, 10)
 FAST_BATCH, FAST_LR = 256, 4e-3
 
 #: The imitation step per task family where the default is not the paper's MSE (the one
-#: place :meth:`DIDAConfig.for_task` reads it). A variant enters only when it beat the
-#: paper's DIDA beyond noise on that task and showed no loss on Pendulum, Swimmer and
-#: Reacher (issue 22; the evidence is docs/control.md's variants block). ``--loss mse``
-#: still gives the paper's DIDA everywhere.
-TASK_LOSS: dict[str, str] = {"HalfCheetah": "belief"}
+#: place :meth:`DIDAConfig.for_task` reads it). A variant enters only when it beats the
+#: paper's DIDA beyond noise on that task at the budget of the main runs (500k own steps on
+#: MuJoCo) and shows no loss on Pendulum, Swimmer and Reacher (issue 22's rule; the
+#: evidence is docs/control.md's variants block). None does yet: belief (c), the best
+#: variant, beat it beyond noise at 200k but not at 500k, so every task runs the paper's
+#: DIDA unless ``--loss`` names a variant.
+TASK_LOSS: dict[str, str] = {}
 
 
 @dataclass(frozen=True)

@@ -471,7 +471,6 @@ HC_DIAGNOSTICS = (
     "control/hc-diagnostics",
     "control/hc-diagnostics-e",
     "control/hc-diagnostics-d",
-    "control/hc-diagnostics-500k",
 )
 
 

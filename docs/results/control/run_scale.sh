@@ -25,8 +25,8 @@ halfcheetah-dida|walker2d-dida|swimmer-dida|reacher-dida)  # 3 seeds x 50 it. x 
     swimmer-dida) env=Swimmer-v5 ;; reacher-dida) env=Reacher-v5 ;;
     esac
     # ITER=20 (200k steps) for Swimmer and Reacher: what fitted after HalfCheetah/Walker2d.
-    # These ran with the paper's MSE; HalfCheetah's default is belief since issue 22, so
-    # LOSS=mse repeats them there (into a new folder: the old trials record loss null)
+    # These ran with the paper's MSE, which is every task's default again (HalfCheetah's was
+    # belief for one stop of issue 22); LOSS=belief etc. runs a variant (into a new folder)
     args=(--envs "$env" --methods dida --seeds 0 1 2 --iterations "${ITER:-50}" --eval-every 5
           ${LOSS:+--loss $LOSS}) ;;
 halfcheetah-dida-1m)  # seed 0 of halfcheetah-dida extended from 500k to 1M steps
