@@ -182,15 +182,16 @@ def test_long_study_rows_and_summary_are_per_budget(tmp_path: Path) -> None:
     assert got[3]["minus_today"]["mean"] == pytest.approx(0.2)
     text = compare.variants_summary(got)
     assert text.index("at 200k own steps") < text.index("**HalfCheetah-v5** at 500k own steps")
-    assert set(compare.EXPERT_SPEED.values()) <= set(compare.VARIANTS.values())
+    for experts in compare.EXPERT_SPEED.values():
+        assert set(experts.values()) <= set(compare.VARIANTS.values())
     assert "belief (c) at 500k, HalfCheetah" in compare.VARIANTS
 
 
 def test_expert_speed_rows_normalise_each_run_by_its_own_expert(tmp_path: Path) -> None:
     """Variant (d): each run normalised against its own expert, the absolute returns and
-    the normalised scores both paired with the first expert's run."""
-    task, budget = compare.EXPERT_SPEED_TASK, compare.EXPERT_SPEED_BUDGET
-    sac, tqc, _ = compare.EXPERT_SPEED.values()
+    the normalised scores both paired with the first expert's run at the same budget."""
+    task, budget = compare.EXPERT_SPEED_TASK, 200_000
+    sac, tqc, _ = compare.EXPERT_SPEED[budget].values()
     fast = {s: {**r, "undelayed": 2 * r["undelayed"]} for s, r in REFS.items()}
 
     def runs(*vals: float) -> list[tuple]:
@@ -204,7 +205,15 @@ def test_expert_speed_rows_normalise_each_run_by_its_own_expert(tmp_path: Path) 
     assert rows[1]["minus_first_return"]["mean"] == pytest.approx(80.0 / 3)
     assert rows[1]["minus_first_normalised"]["mean"] == pytest.approx(-0.4 / 3)
     md = compare.expert_speed_markdown(rows)
-    assert "| 3 | 267 | 77 ± 38 | 0.37 ± 0.12 | +27 [" in md
+    assert "| 200,000 | 3 | 267 | 77 ± 38 | 0.37 ± 0.12 | +27 [" in md
+    # a longer budget's rows pair with that budget's first expert, never across budgets
+    long = 500_000
+    sac5, tqc5, _ = compare.EXPERT_SPEED[long].values()
+    _folder(tmp_path, sac5, task, [("dida", s, long, long, 100.0) for s in range(3)], REFS)
+    _folder(tmp_path, tqc5, task, [("dida", s, long, long, 100.0) for s in range(3)], fast)
+    rows = compare.expert_speed_rows(tmp_path)
+    assert [(r["folder"], r["budget"]) for r in rows][2:] == [(sac5, long), (tqc5, long)]
+    assert rows[3]["minus_first_return"]["mean"] == pytest.approx(0.0)
 
 
 def test_delay_rows_pair_each_baseline_with_dida(tmp_path: Path) -> None:
