@@ -159,6 +159,7 @@ def test_variants_are_also_paired_with_the_studys_best(tmp_path: Path) -> None:
     md = compare.variants_markdown(rows)
     assert "| rollout (e) | 3 | 0.53 ± 0.15 | +0.03 [" in md
     assert "| vs belief (c): -0.07 [" in md
+    assert compare.variants_summary(rows).endswith("; highest mean of the variants: belief (c).")
 
 
 def test_long_study_rows_and_summary_are_per_budget(tmp_path: Path) -> None:

@@ -523,10 +523,14 @@ def variants_summary(rows: Sequence[Mapping[str, Any]]) -> str:
             if "minus_today" in r
         ]
         today = next(r for r in here if "minus_today" not in r)
+        best = [r["best"] for r in here if "best" in r]
         parts.append(
             f"**{task.replace('-d5', '')}** at {today['budget'] // 1000}k own steps (today's "
             f"DIDA {_fmt_ms(list(today['normalised'].values()))}, "
-            f"{_seeds(len(today['normalised']))}): " + "; ".join(bits) + "."
+            f"{_seeds(len(today['normalised']))}): "
+            + "; ".join(bits)
+            + (f"; highest mean of the variants: {best[0]}" if best else "")
+            + "."
         )
     return " ".join(parts)
 
