@@ -12,7 +12,7 @@ cd "$(dirname "$0")/../../.."
 export PYTHONPATH=$PWD OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 OMP_WAIT_POLICY=passive
 PY=${PY:-/work/main/.venv/bin/python}
 mkdir -p reports/ctrl/logs
-what=${1:?usage: run_ctrl.sh pendulum-dida10|hc-variant|hc-expert|pendulum-variant|variant|trpo|pendulum-delays|pendulum-delays-asac|pendulum-delays-msac|sac}
+what=${1:?usage: run_ctrl.sh pendulum-dida10|hc-variant|hc-expert|expert|pendulum-variant|variant|trpo|pendulum-delays|pendulum-delays-asac|pendulum-delays-msac|sac}
 seed_refs() {  # reuse the committed reference (expert) trials of a task: same spec, same seeds
     local src=docs/results/control/$1/trials/$2/expert dst=reports/ctrl/$3/trials/$2
     [ -d "$src" ] && mkdir -p "$dst" && cp -rn "$src" "$dst/" || true
@@ -39,6 +39,14 @@ hc-expert)  # a slower HalfCheetah expert for variant (d): SB3 SAC undelayed, ST
     git rev-parse HEAD > reports/ctrl/hc-expert.commit 2>/dev/null || true
     exec nice -n 19 "$PY" -m fxdelay control expert train --env HalfCheetah-v5 \
         --steps "${STEPS:-60000}" --seed "${EXPERT_SEED:-0}" >>reports/ctrl/logs/hc-expert.log 2>&1 ;;
+expert)  # a slower expert for variant (d) on ENV (Walker2d-v5, ...): SB3 SAC undelayed, STEPS,
+    # seed EXPERT_SEED; model.zip stays in reports/control/experts/ (hc-expert is this on
+    # HalfCheetah, kept under its own name for the committed run)
+    env=${ENV:?ENV=Walker2d-v5|...}
+    short=$(echo "${env%-v*}" | tr '[:upper:]' '[:lower:]')
+    git rev-parse HEAD > "reports/ctrl/$short-expert.commit" 2>/dev/null || true
+    exec nice -n 19 "$PY" -m fxdelay control expert train --env "$env" \
+        --steps "${STEPS:-60000}" --seed "${EXPERT_SEED:-0}" >>"reports/ctrl/logs/$short-expert.log" 2>&1 ;;
 pendulum-variant)  # LOSS on Pendulum, ITER x 10k steps (the "does not lose on Pendulum" check)
     out=pendulum-${LOSS:?LOSS=critic|gaussian|belief}-${ITER:-10}it
     seed_refs pendulum-dida Pendulum-v1-d5 "$out"
@@ -49,12 +57,15 @@ variant)  # LOSS on ENV (Swimmer-v5, Reacher-v5, Walker2d-v5, ...), ITER x 10k s
     # REFS=fresh measures the expert references anew instead of reading the main folder's:
     # needed where the expert was retrained (Reacher: the SAC trained here is not
     # bit-reproducible, so today's DIDA is rerun with LOSS=mse beside the variant)
+    # EXPERT_SEED=S imitates the slower SAC trained here by `run_ctrl.sh expert` (variant
+    # (d)); its references are measured anew in that folder
     env=${ENV:?ENV=Swimmer-v5|Reacher-v5|Walker2d-v5}
     short=$(echo "${env%-v*}" | tr '[:upper:]' '[:lower:]')
-    out=$short-${LOSS:?LOSS=critic|gaussian|belief|mse}-${ITER:-20}it
-    [ "${REFS:-}" = fresh ] || seed_refs "$short-dida" "$env-d5" "$out"
+    out=$short-${LOSS:?LOSS=critic|gaussian|belief|rollout|mse}${EXPERT_SEED:+-trained$EXPERT_SEED}-${ITER:-20}it
+    [ "${REFS:-}" = fresh ] || [ -n "${EXPERT_SEED:-}" ] || seed_refs "$short-dida" "$env-d5" "$out"
     args=(--envs "$env" --methods dida --seeds ${SEEDS:-0 1 2} --iterations "${ITER:-20}"
-          --eval-every 5 --loss "$LOSS" ${WEIGHT:+--loss-weight $WEIGHT}) ;;
+          --eval-every 5 --loss "$LOSS" ${WEIGHT:+--loss-weight $WEIGHT}
+          ${EXPERT_SEED:+--expert trained --expert-seed $EXPERT_SEED}) ;;
 trpo)  # M-TRPO and A-TRPO (SB3-contrib defaults; RL-Zoo's on Pendulum) on ENV for STEPS
     env=${ENV:-Pendulum-v1}
     out=trpo-$env-${STEPS:-100000}
