@@ -191,8 +191,8 @@ def test_long_study_rows_and_summary_are_per_budget(tmp_path: Path) -> None:
 def test_expert_speed_rows_normalise_each_run_by_its_own_expert(tmp_path: Path) -> None:
     """Variant (d): each run normalised against its own expert, the absolute returns and
     the normalised scores both paired with the first expert's run at the same budget."""
-    task, budget = compare.EXPERT_SPEED_TASK, 200_000
-    sac, tqc, _ = compare.EXPERT_SPEED[budget].values()
+    task, budget = "HalfCheetah-v5-d5", 200_000
+    sac, tqc, _ = compare.EXPERT_SPEED[task, budget].values()
     fast = {s: {**r, "undelayed": 2 * r["undelayed"]} for s, r in REFS.items()}
 
     def runs(*vals: float) -> list[tuple]:
@@ -206,10 +206,10 @@ def test_expert_speed_rows_normalise_each_run_by_its_own_expert(tmp_path: Path) 
     assert rows[1]["minus_first_return"]["mean"] == pytest.approx(80.0 / 3)
     assert rows[1]["minus_first_normalised"]["mean"] == pytest.approx(-0.4 / 3)
     md = compare.expert_speed_markdown(rows)
-    assert "| 200,000 | 3 | 267 | 77 ± 38 | 0.37 ± 0.12 | +27 [" in md
+    assert "| HalfCheetah-v5-d5 | 200,000 | 3 | 267 | 77 ± 38 | 0.37 ± 0.12 | +27 [" in md
     # a longer budget's rows pair with that budget's first expert, never across budgets
     long = 500_000
-    sac5, tqc5, _ = compare.EXPERT_SPEED[long].values()
+    sac5, tqc5, _ = compare.EXPERT_SPEED[task, long].values()
     _folder(tmp_path, sac5, task, [("dida", s, long, long, 100.0) for s in range(3)], REFS)
     _folder(tmp_path, tqc5, task, [("dida", s, long, long, 100.0) for s in range(3)], fast)
     rows = compare.expert_speed_rows(tmp_path)

@@ -131,22 +131,26 @@ VARIANT_LONG_STUDIES: dict[str, tuple[str, int, dict[str, str]]] = {
         },
     ),
 }
-#: Variant (d) of issue 22, the expert's speed: the same DIDA (belief, the best variant)
-#: imitating each expert, per budget of own steps, label -> folder. Each run is normalised
+#: Variant (d) of issue 22, the expert's speed: the same DIDA (belief) imitating each
+#: expert, per task and budget of own steps, label -> folder. Each run is normalised
 #: against its *own* expert; the absolute returns are compared too, since a faster expert
-#: can give a better delayed policy and a lower normalised score. The 500k folders carried
-#: the three 200k trials of each other expert on from their iteration-20 checkpoints.
-EXPERT_SPEED_TASK = "HalfCheetah-v5-d5"
-EXPERT_SPEED: dict[int, dict[str, str]] = {
-    200_000: {
+#: can give a better delayed policy and a lower normalised score. HalfCheetah's other
+#: experts at 500k carried their three 200k trials on from the iteration-20 checkpoints;
+#: Walker2d's slower SAC (``run_ctrl.sh expert``) ran from scratch.
+EXPERT_SPEED: dict[tuple[str, int], dict[str, str]] = {
+    ("HalfCheetah-v5-d5", 200_000): {
         "SAC (the default expert)": "hc-belief-20it",
         "TQC (faster)": "hc-belief-tqc-20it",
         "SAC trained here, 60k steps (slower)": "hc-belief-trained0-20it",
     },
-    500_000: {
+    ("HalfCheetah-v5-d5", 500_000): {
         "SAC (the default expert)": "hc-belief-50it",
         "TQC (faster)": "hc-belief-tqc-50it",
         "SAC trained here, 60k steps (slower)": "hc-belief-trained0-50it",
+    },
+    ("Walker2d-v5-d5", 500_000): {
+        "SAC (the default expert)": "walker2d-belief-50it",
+        "SAC trained here, 60k steps (slower)": "walker2d-belief-trained0-50it",
     },
 }
 
@@ -166,16 +170,11 @@ VARIANTS: dict[str, str] = (
         for label, folder in vs.items()
     }
     | {
-        f"belief (c) imitating {label} at {budget // 1000}k, {EXPERT_SPEED_TASK.split('-')[0]}": (
-            folder
-        )
-        for budget, experts in EXPERT_SPEED.items()
+        f"belief (c) imitating {label} at {budget // 1000}k, {task.split('-')[0]}": folder
+        for (task, budget), experts in EXPERT_SPEED.items()
         for label, folder in experts.items()
         if folder
-        not in (
-            VARIANT_STUDIES[EXPERT_SPEED_TASK][2]["belief (c)"],
-            VARIANT_LONG_STUDIES[EXPERT_SPEED_TASK][2]["belief (c)"],
-        )
+        not in (VARIANT_STUDIES[task][2]["belief (c)"], VARIANT_LONG_STUDIES[task][2]["belief (c)"])
     }
     | {
         f"mse rerun beside the variants (retrained expert), {task.split('-')[0]}": base
@@ -536,20 +535,21 @@ def variants_summary(rows: Sequence[Mapping[str, Any]]) -> str:
 
 
 def expert_speed_rows(root: Path) -> list[dict[str, Any]]:
-    """Per budget and expert of :data:`EXPERT_SPEED` that ran: its undelayed return,
+    """Per task, budget and expert of :data:`EXPERT_SPEED` that ran: its undelayed return,
     DIDA's return and normalised score per seed at the budget, and (after the budget's
     first) the paired difference from the first expert's run in return and in normalised
     score."""
     rows: list[dict[str, Any]] = []
-    for budget, experts in EXPERT_SPEED.items():
+    for (task, budget), experts in EXPERT_SPEED.items():
         first: dict[str, Any] | None = None
         for label, folder in experts.items():
-            c = read_curves(root, folder, EXPERT_SPEED_TASK, "dida")
+            c = read_curves(root, folder, task, "dida")
             if c is None or not c.at(budget):
                 continue
             ret = c.returns_at(budget)
             row: dict[str, Any] = {
                 "expert": label,
+                "task": task,
                 "budget": budget,
                 "folder": folder,
                 "returns": ret,
@@ -573,12 +573,12 @@ def expert_speed_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
     firsts = list(dict.fromkeys(r["first"] for r in rows if "first" in r))
     first = firsts[0] if len(firsts) == 1 else "the budget's first expert"
     lines = [
-        f"| expert imitated ({EXPERT_SPEED_TASK}, DIDA with belief) | own env steps (budget of "
+        "| expert imitated (DIDA with belief) | task, delay 5 | own env steps (budget of "
         "this row) | seeds | expert's undelayed return | DIDA's return (mean ± std) | "
         f"normalised against its own expert | − {first}: return, paired (95 % t) | "
         f"− {first}: normalised, paired (95 % t) | "
         "final policy on 30 test episodes, normalised | folder |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         m, sd = mean_std(list(r["returns"].values()))
@@ -588,7 +588,7 @@ def expert_speed_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
         d_norm = _fmt_diff(r["minus_first_normalised"]) if "minus_first_normalised" in r else ""
         f30 = r.get("final30")
         lines.append(
-            f"| {r['expert']} | {r['budget']:,} | {len(r['returns'])} | {um:,.0f} | {ret} | "
+            f"| {r['expert']} | {r['task']} | {r['budget']:,} | {len(r['returns'])} | {um:,.0f} | {ret} | "
             f"{_fmt_ms(list(r['normalised'].values()))} | {d_ret} | {d_norm} | "
             f"{_fmt_ms(list(f30.values())) if f30 else 'not run'} | `{r['folder']}/` |"
         )
