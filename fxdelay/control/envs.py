@@ -107,6 +107,14 @@ class TaskSpec:
         return self.episode_length or default_episode_length(self.env_id)
 
 
+def task_tag(task: TaskSpec) -> str:
+    """Folder name of a task: ``<env>-d<delay>[-<noise>]`` (a fractional delay's point
+    becomes ``p``). Here beside :class:`TaskSpec`, so that readers of committed folders
+    (``control.references``) name tasks without importing the experiment runner."""
+    delay = f"{task.delay:g}".replace(".", "p")
+    return f"{task.env_id}-d{delay}" + (f"-{task.noise}" if task.noise else "")
+
+
 def make_base_env(env_id: str, episode_length: int | None = None) -> gym.Env:
     """The undelayed env with a time limit of ``episode_length`` steps (None: env default)."""
     if env_id == LQG_ID:

@@ -28,7 +28,7 @@ from fxdelay.common.manifest import read_json, to_jsonable, write_json_atomic, w
 from fxdelay.common.progress import Progress
 from fxdelay.control.baselines import BASELINES, BaselineConfig, train_baseline
 from fxdelay.control.dida import DIDA, DIDAConfig
-from fxdelay.control.envs import TaskSpec, eval_seed, is_mujoco, make_delayed_env
+from fxdelay.control.envs import TaskSpec, eval_seed, is_mujoco, make_delayed_env, task_tag
 from fxdelay.control.experts import ExpertSpec, default_expert_spec, expert_scores, load_expert
 from fxdelay.control.noise import NOISE_NAMES
 from fxdelay.control.plots import plot_bars, plot_curves, plot_vs_delay
@@ -42,15 +42,6 @@ METHODS: tuple[str, ...] = ("expert", "dida", *BASELINES)
 
 def _quiet(_: str) -> None:
     return None
-
-
-def _tag(value: float) -> str:
-    return f"{value:g}".replace(".", "p")
-
-
-def task_tag(task: TaskSpec) -> str:
-    """Folder name of a task: ``<env>-d<delay>[-<noise>]``."""
-    return f"{task.env_id}-d{_tag(task.delay)}" + (f"-{task.noise}" if task.noise else "")
 
 
 # ---------------------------------------------------------------------------- trials

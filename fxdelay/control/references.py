@@ -29,6 +29,8 @@ from typing import Any
 
 import numpy as np
 
+from fxdelay.control.envs import TaskSpec, task_tag
+
 REFERENCES = ("undelayed", "naive", "random")
 
 
@@ -45,6 +47,11 @@ class ReferenceSet:
 
     def mean(self, seed: int, ref: str) -> float:
         return self.returns[seed][ref]
+
+    def normalised(self, seed: int, value: float) -> float:
+        """``value`` on this set's scale for ``seed``: 0 = random, 1 = undelayed expert."""
+        u, r = self.mean(seed, "undelayed"), self.mean(seed, "random")
+        return (value - r) / (u - r)
 
     @property
     def first(self) -> str:
@@ -82,10 +89,10 @@ def reference_sets(root: Path) -> list[ReferenceSet]:
     otherwise); the set keeps the union of their seeds.
     """
     sets: list[ReferenceSet] = []
-    folders = [p for p in root.iterdir() if any(p.glob("*/results.json"))]
+    folders = {p: _manifest(p) for p in root.iterdir() if any(p.glob("*/results.json"))}
     # oldest first, so each set's first folder is the one that measured it
-    for _, folder in sorted((_manifest(p).get("created_utc", "~"), p) for p in folders):
-        man = _manifest(folder)
+    for folder in sorted(folders, key=lambda p: (folders[p].get("created_utc", "~"), p)):
+        man = folders[folder]
         for (task, expert), by_seed in _read_references(folder).items():
             match = None
             for s in sets:
@@ -148,7 +155,7 @@ def renormalised_rows(root: Path, fresh: str) -> list[dict[str, Any]]:
         for name in s.folders:
             by_method: dict[str, dict[int, float]] = {}
             for r in _summary_rows(root / name):
-                if r["env"] + "-d" + f"{float(r['delay']):g}" != s.task or r["noise"]:
+                if r["noise"] or task_tag(TaskSpec(r["env"], float(r["delay"]))) != s.task:
                     continue
                 by_method.setdefault(r["method"], {})[int(r["seed"])] = float(r["final"])
             if not by_method:  # a folder of references only (another measurement)
@@ -158,16 +165,11 @@ def renormalised_rows(root: Path, fresh: str) -> list[dict[str, Any]]:
                 seeds = sorted(set(finals) & set(new.returns) & set(s.returns))
                 if not seeds or (method == "expert naive" and name != s.folders[0]):
                     continue
-
-                def norm(v: float, refs: ReferenceSet, k: int) -> float:
-                    u, r = refs.mean(k, "undelayed"), refs.mean(k, "random")
-                    return (v - r) / (u - r)
-
-                own = [norm(finals[k], s, k) for k in seeds]
+                own = [s.normalised(k, finals[k]) for k in seeds]
                 if method == "expert naive":
-                    again = [norm(new.mean(k, "naive"), new, k) for k in seeds]
+                    again = [new.normalised(k, new.mean(k, "naive")) for k in seeds]
                 else:
-                    again = [norm(finals[k], new, k) for k in seeds]
+                    again = [new.normalised(k, finals[k]) for k in seeds]
                 rows.append(
                     {
                         "folder": name,

@@ -467,11 +467,7 @@ def control_expert_speed(results: Results) -> str:
 
 
 #: The committed ``diagnose profile`` folders of HalfCheetah, in the order they were run.
-HC_DIAGNOSTICS = (
-    "control/hc-diagnostics",
-    "control/hc-diagnostics-e",
-    "control/hc-diagnostics-d",
-)
+HC_DIAGNOSTICS = ("control/hc-diagnostics", "control/hc-diagnostics-e", "control/hc-diagnostics-d")
 
 
 def _profiled_steps(results: Results, trial: str, seed: int) -> str:
