@@ -91,6 +91,25 @@ def test_rows_budgets_and_render(root: Path) -> None:
     assert "(beyond noise, 3 paired seeds)" in out["paragraph"]
 
 
+def test_first_reach_per_seed_by_hand(root: Path) -> None:
+    """DIDA normalised: 50k {0.5, 0.6, 0.5}, 100k {0.8, 0.9, 0.75}; A-SAC 0.1 at 50k only."""
+    assert compare.first_reach({10: 0.2, 20: 0.5, 30: 0.4}, 0.5) == 20  # ">=", first crossing
+    assert compare.first_reach({10: 0.2, 20: 0.49}, 0.5) is None
+    rows = {r["method"]: r for r in compare.reach_rows(compare.load_comparison(root))}
+    dida, asac = rows["DIDA"], rows["A-SAC"]
+    assert dida["reach"]["0.5"] == {0: 50_000, 1: 50_000, 2: 50_000}
+    assert dida["reach"]["0.9"] == {0: None, 1: 100_000, 2: None}
+    assert (dida["test_every"], dida["expert_steps"]) == (50_000, 1_000_000)
+    assert asac["reach"]["0.5"] == {0: None, 1: None, 2: None}
+    md = compare.reach_markdown([dida, asac])
+    assert (
+        "| DIDA | 3 | 50,000 | 50,000, 50,000, 50,000 (3 of 3) | >100,000, 100,000, >100,000 (1 of 3) | 1,000,000 |"
+        in md
+    )
+    assert "| A-SAC | 3 | 50,000 | >50,000, >50,000, >50,000 (0 of 3) |" in md
+    assert "| none |" in md  # a baseline has no expert's steps to add
+
+
 def test_a_longer_run_replaces_its_seeds_and_the_row_names_both_folders(root: Path) -> None:
     """The 200k A-SAC run of seed 0 replaces seed 0 of the 3-seed 50k folder: the 50k row
     keeps 3 seeds (seed 0 read from the longer run), the 200k row has that seed alone, and

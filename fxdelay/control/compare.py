@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import itertools
 import json
 import math
 from collections.abc import Mapping, Sequence
@@ -390,6 +391,79 @@ def equal_budget_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
     return "\n".join(lines) + "\n"
 
 
+#: Fractions of the undelayed expert (normalised scores) whose first crossing
+#: :func:`reach_rows` reports: the sample-efficiency question asked per method, not per budget.
+REACH_THRESHOLDS: tuple[float, ...] = (0.5, 0.9)
+
+
+def first_reach(curve: Mapping[int, float], threshold: float) -> int | None:
+    """The first own-step count at which a (normalised) learning curve is at or above
+    ``threshold``; None when it never is. A crossing of the noisy 10-episode test score, not
+    a settled level: later points may dip below it again."""
+    return next((k for k in sorted(curve) if curve[k] >= threshold), None)
+
+
+def reach_rows(data: Mapping[str, Mapping[str, Curves]]) -> list[dict[str, Any]]:
+    """Per task and method: for each of :data:`REACH_THRESHOLDS`, the own steps at which each
+    seed first reached it (None = not within its run), with each seed's last tested step,
+    so that a method that never got there states how far it was run."""
+    rows = []
+    for task, methods in data.items():
+        for label, c in methods.items():
+            norm = {s: {k: c.normalised(s, v) for k, v in c.scores[s].items()} for s in c.seeds}
+            rows.append(
+                {
+                    "task": task,
+                    "method": label,
+                    "seeds": c.seeds,
+                    "last_steps": {s: max(norm[s]) for s in c.seeds},
+                    # the resolution of a crossing: the usual gap between two tests (the
+                    # median, since a run's last test may sit off its grid)
+                    "test_every": int(
+                        np.median(
+                            [b - a for s in c.seeds for a, b in itertools.pairwise(sorted(norm[s]))]
+                            or [max(max(norm[s]) for s in c.seeds)]
+                        )
+                    ),
+                    "expert_steps": c.x_offset,
+                    "reach": {
+                        str(t): {s: first_reach(norm[s], t) for s in c.seeds}
+                        for t in REACH_THRESHOLDS
+                    },
+                    "folder": c.folders(c.seeds),
+                }
+            )
+    return rows
+
+
+def reach_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
+    """One line per task and method: per threshold, each seed's first crossing in own steps
+    (``>N`` = not reached by its last test at N) and how many seeds got there."""
+    cols = " | ".join(f"first own steps at ≥ {t:g} (per seed)" for t in REACH_THRESHOLDS)
+    lines = [
+        f"| task | method | seeds | tested every (own steps) | {cols} | expert's training "
+        "steps (the paper's convention adds them) | folder |",
+        "|---|---|---|---|" + "---|" * len(REACH_THRESHOLDS) + "---|---|",
+    ]
+    for r in rows:
+        cells = []
+        for t in REACH_THRESHOLDS:
+            per = r["reach"][str(t)]
+            vals = [
+                f"{per[s]:,}" if per[s] is not None else f">{r['last_steps'][s]:,}"
+                for s in r["seeds"]
+            ]
+            got = sum(v is not None for v in per.values())
+            cells.append(f"{', '.join(vals)} ({got} of {len(per)})")
+        expert = f"{r['expert_steps']:,}" if r["expert_steps"] else "none"
+        lines.append(
+            f"| {r['task']} | {r['method']} | {len(r['seeds'])} | {r['test_every']:,} | "
+            f"{' | '.join(cells)} | "
+            f"{expert} | `{r['folder']}` |"
+        )
+    return "\n".join(lines) + "\n"
+
+
 def plot_comparison(task: str, methods: Mapping[str, Curves], path: Path) -> Path:
     """Two panels: x = own environment steps, and x = own + the expert's training steps
     (the paper's convention for DIDA; the baselines have no expert, so they do not move).
@@ -742,7 +816,9 @@ def render(root: Path) -> dict[str, Any]:
     }
     vrows = variant_rows(root)
     drows = delay_rows(root)
+    reach = reach_rows(data)
     md = ["## Equal-budget comparison (issue 21)", "", equal_budget_markdown(rows)]
+    md += ["## Own steps to reach a fraction of the expert", "", reach_markdown(reach)]
     if drows:
         figs["delays"] = plot_delays(drows, root / "comparison-Pendulum-delays.png").name
         md += ["## Pendulum: return vs delay", "", delay_markdown(drows)]
@@ -754,6 +830,7 @@ def render(root: Path) -> dict[str, Any]:
     (root / "comparison.md").write_text("\n".join(md))
     payload = {
         "equal_budget": rows,
+        "reach": reach,
         "delays": drows,
         "variants": vrows,
         "expert_speed": erows,

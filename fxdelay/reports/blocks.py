@@ -437,6 +437,16 @@ def control_comparison(results: Results) -> str:
     return compare.equal_budget_markdown(compare.equal_budget_rows(compare.load_comparison(root)))
 
 
+def control_reach(results: Results) -> str:
+    """Per task and method, the own steps at which each seed first reached half and 0.9 of
+    the expert (:func:`fxdelay.control.compare.reach_rows`): sample efficiency per method."""
+    from fxdelay.control import compare
+
+    return compare.reach_markdown(
+        compare.reach_rows(compare.load_comparison(results.root / "control"))
+    )
+
+
 def control_delays(results: Results) -> str:
     """The Pendulum delay sweep, each method at its fixed budget
     (:func:`fxdelay.control.compare.delay_rows`)."""

@@ -97,6 +97,7 @@ BLOCKS: dict[str, Renderer] = {
     "control.throughput": blocks.control_throughput,
     "control.minibatch": blocks.control_minibatch,
     "control.comparison": blocks.control_comparison,
+    "control.reach": blocks.control_reach,
     "control.delays": blocks.control_delays,
     "control.variants": blocks.control_variants,
     "control.variants_summary": blocks.control_variants_summary,
