@@ -222,3 +222,30 @@ def test_delay_sweep_folders_stay_out_of_the_delay_5_tables(tmp_path):
     assert "| 2 |" in table  # 2 seeds per row, not 2 x 3 delays
     findings = blocks.control_findings(r)
     assert "paired on seeds 0, 1:" in findings and "seeds 0, 0" not in findings
+
+
+def test_sac_speed_block_per_cpu_second_by_hand(tmp_path):
+    """Ratios are per CPU-second against SB3 SAC (not the file's wall-clock ratios), and a
+    200k run costs 200,000 / rate / 60 CPU-minutes: 100 steps per CPU-s -> 33 minutes."""
+    import json
+
+    from fxdelay.reports import blocks
+
+    case = {"steps": 1000, "steps_per_cpu_s": 100.0, "ratio_to_sb3_sac": 9.9}
+    payload = {
+        "command": "python benchmarks/bench_control_sac.py",
+        "measured_at_utc": "2026-01-01 00:00",
+        "what": "training steps/s",
+        "machine": {"cores": 2, "load_average": [1.0, 1.0, 1.0]},
+        "results": {
+            "sb3_sac": case,
+            "sbx_sac": {**case, "steps_per_cpu_s": 150.0, "versions": {"sbx-rl": "0.28.0"}},
+        },
+    }
+    f = tmp_path / blocks.BENCH_CONTROL_SAC
+    f.parent.mkdir(parents=True)
+    f.write_text(json.dumps(payload))
+    md = blocks.control_sac_speed(publish.Results(tmp_path))
+    assert "| SB3 SAC (the baselines' implementation) | 1,000 | 100.0 | 1.00 | 33 |" in md
+    assert "| SBX SAC (JAX, `sbx-rl`) (sbx-rl 0.28.0) | 1,000 | 150.0 | 1.50 | 22 |" in md
+    assert "train every 50" not in md  # a case the file lacks is left out, not made up

@@ -682,6 +682,54 @@ def control_throughput(results: Results) -> str:
     )
 
 
+BENCH_CONTROL_SAC = "bench/control_sac.json"
+#: bench_control_sac.py's cases, as the table names them (the first is the yardstick)
+SAC_IMPLEMENTATIONS = {
+    "sb3_sac": "SB3 SAC (the baselines' implementation)",
+    "sb3_sac_train_every_50": 'SB3 SAC, "train every 50 steps" (`train_freq=50, gradient_steps=50`)',
+    "sbx_sac": "SBX SAC (JAX, `sbx-rl`)",
+    "sb3_trpo": "SB3-contrib TRPO (SB3 defaults)",
+}
+
+
+def control_sac_speed(results: Results) -> str:
+    """Training steps per CPU-second of each SAC implementation and of TRPO, measured in one
+    run (issue 21), and what a 200k-step baseline run costs at that rate. Per CPU-second,
+    because the wall-clock rates on a shared box swing with the other jobs' load."""
+    b = results.json(BENCH_CONTROL_SAC)
+    r = b["results"]
+    base = r["sb3_sac"]["steps_per_cpu_s"]
+    rows = []
+    for key, label in SAC_IMPLEMENTATIONS.items():
+        if key not in r:
+            continue
+        v = r[key]
+        versions = ", ".join(f"{k} {x}" for k, x in v.get("versions", {}).items())
+        rate = v["steps_per_cpu_s"]
+        rows.append(
+            [
+                label + (f" ({versions})" if versions else ""),
+                f"{v['steps']:,}",
+                f"{rate:,.1f}",
+                f"{rate / base:.2f}",
+                f"{200_000 / rate / 60:,.0f}",
+            ]
+        )
+    head = [
+        "implementation",
+        "steps timed",
+        "steps per CPU-second",
+        "× SB3 SAC",
+        "CPU-minutes per 200k steps",
+    ]
+    m = b["machine"]
+    return md_table(head, rows) + (
+        f"\n\nMeasured by `{b['command']}`, {b['measured_at_utc']} UTC, {b['what']}; "
+        f"{m['cores']} cores, load average {m['load_average'][0]:.1f} when it finished. "
+        "One timing per implementation, so the ratios carry no interval."
+    )
+
+
 def control_minibatch(results: Results) -> str:
     """The minibatch choice in one sentence, with the bench's own ratios."""
     f, _ = _bench(results, BENCH_CONTROL)

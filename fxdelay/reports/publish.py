@@ -96,6 +96,7 @@ BLOCKS: dict[str, Renderer] = {
     "control.findings": blocks.control_findings,
     "control.throughput": blocks.control_throughput,
     "control.minibatch": blocks.control_minibatch,
+    "control.sac_speed": blocks.control_sac_speed,
     "control.comparison": blocks.control_comparison,
     "control.reach": blocks.control_reach,
     "control.delays": blocks.control_delays,
