@@ -249,3 +249,41 @@ def test_sac_speed_block_per_cpu_second_by_hand(tmp_path):
     assert "| SB3 SAC (the baselines' implementation) | 1,000 | 100.0 | 1.00 | 33 |" in md
     assert "| SBX SAC (JAX, `sbx-rl`) (sbx-rl 0.28.0) | 1,000 | 150.0 | 1.50 | 22 |" in md
     assert "train every 50" not in md  # a case the file lacks is left out, not made up
+
+
+def test_variants_seeds_block_signs_by_hand(tmp_path):
+    """Per seed, variant − today's DIDA and − the study's best, and the count of seeds on
+    each side of 0 at the three decimals shown (a difference shown as 0.000 is neither)."""
+    import csv
+    import json
+
+    from fxdelay.reports import blocks
+
+    task, budget = "HalfCheetah-v5-d5", 200_000
+    refs = {"undelayed": [100.0] * 3, "naive": [0.0] * 3, "random": [0.0] * 3}
+    # normalised = score / 100: today 0.5, 0.5, 0.5; belief 0.6, 0.55, 0.5004;
+    # rollout 0.7, 0.4, 0.5 (mean 0.533 < belief's 0.550, so belief is the study's best)
+    runs = {
+        "halfcheetah-dida": (50.0, 50.0, 50.0),
+        "hc-belief-20it": (60.0, 55.0, 50.04),
+        "hc-rollout-20it": (70.0, 40.0, 50.0),
+    }
+    for folder, scores in runs.items():
+        base = tmp_path / "control" / folder / task
+        base.mkdir(parents=True)
+        with open(base / "curves.csv", "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(["method", "seed", "x_steps", "own_steps", "score"])
+            w.writerows(("dida", s, budget, budget, v) for s, v in enumerate(scores))
+        (base / "results.json").write_text(json.dumps({"seeds": [0, 1, 2], "references": refs}))
+    md = blocks.control_variants_seeds(publish.Results(tmp_path))
+    assert (
+        "| HalfCheetah-v5-d5 | 200,000 | belief (c) | 0: +0.100, 1: +0.050, 2: 0.000 "
+        "| 2 higher, 0 lower, 1 equal (of 3) |  |  |" in md
+    )
+    assert (
+        "| HalfCheetah-v5-d5 | 200,000 | rollout (e) | 0: +0.200, 1: -0.100, 2: 0.000 "
+        "| 1 higher, 1 lower, 1 equal (of 3) | vs belief (c): 0: +0.100, 1: -0.150, 2: 0.000 "
+        "| 1 higher, 1 lower, 1 equal (of 3) |" in md
+    )
+    assert "mse (today's DIDA)" not in md  # today's DIDA is the yardstick, not a row

@@ -469,6 +469,65 @@ def control_variants_summary(results: Results) -> str:
     return compare.variants_summary(compare.variant_rows(results.root / "control"))
 
 
+def _per_seed(d: dict[int, float]) -> tuple[str, str]:
+    """``seed: difference`` for each paired seed, and how many are above / below 0 at the
+    three decimals shown (a seed shown as 0.000 counts as neither)."""
+    shown = {s: _signed3(v) for s, v in sorted(d.items())}
+    higher = sum(v.startswith("+") for v in shown.values())
+    lower = sum(v.startswith("-") for v in shown.values())
+    tie = len(shown) - higher - lower
+    count = f"{higher} higher, {lower} lower" + (f", {tie} equal" if tie else "")
+    return ", ".join(f"{s}: {v}" for s, v in shown.items()), f"{count} (of {len(shown)})"
+
+
+def control_variants_seeds(results: Results) -> str:
+    """The variants table's paired differences seed by seed, with how many seeds lie on
+    each side of 0. The prose reads these signs ("ahead on every paired seed", "below on
+    two of the three") to say where more seeds might settle an interval that holds 0; the
+    interval alone does not show them."""
+    from fxdelay.control import compare
+
+    found = compare.variant_rows(results.root / "control")
+    scores = {(r["task"], r["budget"], r["variant"]): r["normalised"] for r in found}
+    # today's DIDA: the one row of each study that is not paired with it
+    todays = {(r["task"], r["budget"]): r["normalised"] for r in found if "minus_today" not in r}
+    rows = []
+    for r in found:
+        if "minus_today" not in r:
+            continue
+        study = (r["task"], r["budget"])
+        own = r["normalised"]
+        today = todays[study]
+        rows.append(
+            [
+                r["task"],
+                f"{r['budget']:,}",
+                r["variant"],
+                *_per_seed({s: v - today[s] for s, v in own.items() if s in today}),
+            ]
+        )
+        if "minus_best" in r:
+            best = scores[(*study, r["best"])]
+            text, count = _per_seed({s: v - best[s] for s, v in own.items() if s in best})
+            rows[-1] += [f"vs {r['best']}: {text}", count]
+        else:
+            rows[-1] += ["", ""]
+    head = [
+        "task, delay 5",
+        "own env steps",
+        "imitation step",
+        "variant − today's DIDA, normalised, per seed (seed: difference)",
+        "seeds where the variant is higher / lower than today's DIDA",
+        "variant − the study's best variant, per seed",
+        "seeds where it is higher / lower than the best",
+    ]
+    return md_table(head, rows) + (
+        "\n\nThe paired differences of the variants table, seed by seed (10 test episodes "
+        "per seed, the same episodes on both sides); counted at the three decimals shown. "
+        "The signs alone are no test: the intervals are the variants table's."
+    )
+
+
 def control_expert_speed(results: Results) -> str:
     """Variant (d): the same DIDA imitating a slower and a faster zoo expert (issue 22)."""
     from fxdelay.control import compare

@@ -102,6 +102,7 @@ BLOCKS: dict[str, Renderer] = {
     "control.delays": blocks.control_delays,
     "control.variants": blocks.control_variants,
     "control.variants_summary": blocks.control_variants_summary,
+    "control.variants_seeds": blocks.control_variants_seeds,
     "control.expert_speed": blocks.control_expert_speed,
     "control.hc_diagnostics": blocks.control_hc_diagnostics,
     "control.comparison_summary": blocks.control_comparison_summary,
