@@ -38,8 +38,18 @@ REFS = {
 
 
 @pytest.fixture
-def root(tmp_path: Path) -> Path:
+def root(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    """A DIDA folder and a 3-seed 50k A-SAC folder, with a registry of their own (the
+    shipped one names today's folders), where a 200k A-SAC folder is a longer run."""
     task = "HalfCheetah-v5-d5"
+    registry = {
+        task: {
+            "DIDA": ("halfcheetah-dida", "dida"),
+            "A-SAC": ("asac-HalfCheetah-v5-50000", "a-sac"),
+        }
+    }
+    monkeypatch.setattr(compare, "COMPARISON", registry)
+    monkeypatch.setattr(compare, "LONGER_RUNS", {task: {"A-SAC": ("asac-HalfCheetah-v5-200000",)}})
     dida = [
         ("dida", s, 1_000_000 + k, k, v)
         for s, k, v in (

@@ -49,7 +49,8 @@ COMPARISON: dict[str, dict[str, tuple[str, str]]] = {
     },
     "HalfCheetah-v5-d5": {
         "DIDA": ("halfcheetah-dida", "dida"),
-        "A-SAC": ("asac-HalfCheetah-v5-50000", "a-sac"),
+        # 3 seeds to 200k (the 50k folder, issue 13's, stays committed beside it)
+        "A-SAC": ("asac-HalfCheetah-v5-200000", "a-sac"),
         # the 200k runs repeat the 100k folder's curves exactly up to 100k (same seeds)
         "A-TRPO": ("trpo-HalfCheetah-v5-200000", "a-trpo"),
         "M-TRPO": ("trpo-HalfCheetah-v5-200000", "m-trpo"),
@@ -76,7 +77,7 @@ COMPARISON: dict[str, dict[str, tuple[str, str]]] = {
 #: ``--baseline-steps``). SAC to 200k own steps costs about an hour of a core per seed here,
 #: so the 200k runs arrive a seed at a time while the 3-seed 50k folder keeps the 50k row.
 LONGER_RUNS: dict[str, dict[str, tuple[str, ...]]] = {
-    "HalfCheetah-v5-d5": {"A-SAC": ("asac-HalfCheetah-v5-200000",)},
+    "Walker2d-v5-d5": {"A-SAC": ("asac-Walker2d-v5-200000",)},
 }
 #: Per env id, the folder of DIDA's main run (what the published control blocks use).
 MAIN_DIDA: dict[str, str] = {
