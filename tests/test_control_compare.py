@@ -120,6 +120,28 @@ def test_first_reach_per_seed_by_hand(root: Path) -> None:
     assert "| none |" in md  # a baseline has no expert's steps to add
 
 
+def test_coverage_counts_missing_seeds_and_steps_by_hand(
+    root: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A-SAC has 3 seeds at 50k against a 100k target: 3 x 50k missing, at 50 steps per
+    CPU-second 150,000 / 50 / 3600 = 0.83 CPU-hours; M-SAC never ran: 3 x 100k, and it is
+    a row (a gap is stated, not left out)."""
+    task = "HalfCheetah-v5-d5"
+    monkeypatch.setattr(compare, "TARGET_STEPS", {task: {"A-SAC": 100_000, "M-SAC": 100_000}})
+    rows = compare.coverage_rows(compare.load_comparison(root), {"sac": 50.0, "trpo": 1e3})
+    asac, msac = rows
+    assert asac["reached"] == {0: 50_000, 1: 50_000, 2: 50_000}
+    assert (asac["seeds_at_target"], asac["missing_steps"]) == (0, 150_000)
+    assert asac["missing_cpu_hours"] == pytest.approx(150_000 / 50 / 3600)
+    assert (msac["reached"], msac["missing_steps"]) == ({}, 300_000)
+    md = compare.coverage_markdown(rows)
+    assert (
+        "| A-SAC | seed 0: 50,000, seed 1: 50,000, seed 2: 50,000 | 100,000 | 0 | 150,000 | 0.8 |"
+        in md
+    )
+    assert "| M-SAC | not run | 100,000 | 0 | 300,000 | 1.7 |  |" in md
+
+
 def test_a_longer_run_replaces_its_seeds_and_the_row_names_both_folders(root: Path) -> None:
     """The 200k A-SAC run of seed 0 replaces seed 0 of the 3-seed 50k folder: the 50k row
     keeps 3 seeds (seed 0 read from the longer run), the 200k row has that seed alone, and

@@ -465,6 +465,69 @@ def reach_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
     return "\n".join(lines) + "\n"
 
 
+#: Issue 21's budgets, own environment steps per seed: every SAC baseline to 200k on the
+#: MuJoCo tasks (the issue's minimum on HalfCheetah and Walker2d, "as far as time allows" on
+#: Swimmer and Reacher) and 100k on Pendulum; TRPO to 1M on MuJoCo ("wherever it fits").
+TARGET_STEPS: dict[str, dict[str, int]] = {
+    task: (
+        {"A-SAC": 100_000, "M-SAC": 100_000, "A-TRPO": 100_000, "M-TRPO": 100_000}
+        if task.startswith("Pendulum")
+        else {"A-SAC": 200_000, "M-SAC": 200_000, "A-TRPO": 1_000_000, "M-TRPO": 1_000_000}
+    )
+    for task in COMPARISON
+}
+TARGET_SEEDS = 3
+
+
+def coverage_rows(
+    data: Mapping[str, Mapping[str, Curves]], steps_per_cpu_s: Mapping[str, float]
+) -> list[dict[str, Any]]:
+    """Per task and baseline of :data:`TARGET_STEPS`: how far each committed seed got, what
+    is still missing against the target (seeds x own steps) and what the missing steps cost
+    at the benchmarked training rate (``steps_per_cpu_s`` per algorithm, "sac"/"trpo").
+    A baseline with no committed run is a row too, so a gap is never silent."""
+    rows = []
+    for task, targets in TARGET_STEPS.items():
+        for label, target in targets.items():
+            c = data.get(task, {}).get(label)
+            reached = {s: max(c.scores[s]) for s in c.seeds} if c is not None else {}
+            seeds = list(range(TARGET_SEEDS))
+            missing = sum(max(0, target - reached.get(s, 0)) for s in seeds)
+            rate = steps_per_cpu_s["sac" if label.endswith("SAC") else "trpo"]
+            rows.append(
+                {
+                    "task": task,
+                    "method": label,
+                    "reached": reached,
+                    "target": target,
+                    "seeds_at_target": sum(v >= target for v in reached.values()),
+                    "missing_steps": missing,
+                    "missing_cpu_hours": missing / rate / 3600,
+                    "folder": c.folders(c.seeds) if c is not None else "",
+                }
+            )
+    return rows
+
+
+def coverage_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
+    """The coverage table: one line per task and baseline."""
+    lines = [
+        "| task | baseline | own steps reached, per seed | target (own steps per seed) | "
+        f"seeds at target (of {TARGET_SEEDS}) | own steps missing | CPU-hours to close "
+        "(training only) | folder |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        reached = ", ".join(f"seed {s}: {v:,}" for s, v in r["reached"].items()) or "not run"
+        folder = f"`{r['folder']}`" if r["folder"] else ""
+        lines.append(
+            f"| {r['task']} | {r['method']} | {reached} | {r['target']:,} | "
+            f"{r['seeds_at_target']} | {r['missing_steps']:,} | {r['missing_cpu_hours']:.1f} | "
+            f"{folder} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
 def plot_comparison(task: str, methods: Mapping[str, Curves], path: Path) -> Path:
     """Two panels: x = own environment steps, and x = own + the expert's training steps
     (the paper's convention for DIDA; the baselines have no expert, so they do not move).

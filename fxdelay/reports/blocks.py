@@ -789,6 +789,22 @@ def control_sac_speed(results: Results) -> str:
     )
 
 
+def control_coverage(results: Results) -> str:
+    """What of issue 21's baseline grid is committed, and what the rest costs: per task and
+    baseline, each seed's own steps against the target, priced at the benchmarked training
+    rate of SB3 SAC and TRPO (``bench/control_sac.json``; HalfCheetah's rate for every task)."""
+    from fxdelay.control import compare
+
+    r = results.json(BENCH_CONTROL_SAC)["results"]
+    rates = {"sac": r["sb3_sac"]["steps_per_cpu_s"], "trpo": r["sb3_trpo"]["steps_per_cpu_s"]}
+    rows = compare.coverage_rows(compare.load_comparison(results.root / "control"), rates)
+    return compare.coverage_markdown(rows) + (
+        f"\n\nCPU-hours = own steps missing / the benchmarked rate ({rates['sac']:.1f} SAC and "
+        f"{rates['trpo']:,.0f} TRPO training steps per CPU-second, delayed HalfCheetah-v5, one "
+        "thread; test episodes come on top): the cost on one core of this box."
+    )
+
+
 def control_minibatch(results: Results) -> str:
     """The minibatch choice in one sentence, with the bench's own ratios."""
     f, _ = _bench(results, BENCH_CONTROL)

@@ -97,6 +97,7 @@ BLOCKS: dict[str, Renderer] = {
     "control.throughput": blocks.control_throughput,
     "control.minibatch": blocks.control_minibatch,
     "control.sac_speed": blocks.control_sac_speed,
+    "control.coverage": blocks.control_coverage,
     "control.comparison": blocks.control_comparison,
     "control.reach": blocks.control_reach,
     "control.delays": blocks.control_delays,
