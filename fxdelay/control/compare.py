@@ -51,6 +51,7 @@ COMPARISON: dict[str, dict[str, tuple[str, str]]] = {
         "DIDA": ("halfcheetah-dida", "dida"),
         # 3 seeds to 200k (the 50k folder, issue 13's, stays committed beside it)
         "A-SAC": ("asac-HalfCheetah-v5-200000", "a-sac"),
+        "M-SAC": ("msac-HalfCheetah-v5-200000", "m-sac"),
         # the 200k runs repeat the 100k folder's curves exactly up to 100k (same seeds)
         "A-TRPO": ("trpo-HalfCheetah-v5-200000", "a-trpo"),
         "M-TRPO": ("trpo-HalfCheetah-v5-200000", "m-trpo"),

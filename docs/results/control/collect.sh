@@ -11,7 +11,9 @@ for run in "$src"/*/; do
     name=$(basename "$run")
     [ "$name" = logs ] && continue
     [ -f "$run/manifest.json" ] || continue  # the sweep's aggregate is written last
-    if [ -f "$src/$name.commit" ]; then
+    # run.json is written once: a later collect of the same folder (more seeds) keeps the
+    # command and note written beside it
+    if [ -f "$src/$name.commit" ] && [ ! -f "$name/run.json" ]; then
         mkdir -p "$name"
         printf '{"commit": "%s", "launched_by": "docs/results/control/run_ctrl.sh (the case and its variables are in the folder name: see that script)"}\n' \
             "$(cat "$src/$name.commit")" > "$name/run.json"
