@@ -36,6 +36,7 @@ from scipy import stats
 
 from fxdelay.common.figures import finish, save
 from fxdelay.common.manifest import write_json_atomic
+from fxdelay.common.markdown import md_table
 
 #: Per task: method -> (sweep folder, method name in it). The curated set the comparison
 #: uses (other folders hold variants or extensions, compared separately).
@@ -267,8 +268,13 @@ class Curves:
         """Normalised score per seed at exactly ``steps`` own steps (seeds that reached it)."""
         return {s: self.normalised(s, v) for s, v in self.returns_at(steps).items()}
 
-    def last_steps(self) -> int:
-        return min(max(c) for c in self.scores.values())
+    def reached(self) -> dict[int, int]:
+        """The own steps of each seed's last test (how far that seed was run)."""
+        return {s: max(c) for s, c in sorted(self.scores.items())}
+
+    def normalised_curve(self, seed: int) -> dict[int, float]:
+        """One seed's learning curve on the normalised scale, own steps -> score."""
+        return {k: self.normalised(seed, v) for k, v in self.scores[seed].items()}
 
 
 def read_curves(root: Path, folder: str, task: str, method: str) -> Curves | None:
@@ -412,21 +418,18 @@ def reach_rows(data: Mapping[str, Mapping[str, Curves]]) -> list[dict[str, Any]]
     rows = []
     for task, methods in data.items():
         for label, c in methods.items():
-            norm = {s: {k: c.normalised(s, v) for k, v in c.scores[s].items()} for s in c.seeds}
+            norm = {s: c.normalised_curve(s) for s in c.seeds}
+            last = c.reached()
+            # the resolution of a crossing: the usual gap between two tests (the median,
+            # since a run's last test may sit off its grid)
+            gaps = [b - a for s in c.seeds for a, b in itertools.pairwise(sorted(norm[s]))]
             rows.append(
                 {
                     "task": task,
                     "method": label,
                     "seeds": c.seeds,
-                    "last_steps": {s: max(norm[s]) for s in c.seeds},
-                    # the resolution of a crossing: the usual gap between two tests (the
-                    # median, since a run's last test may sit off its grid)
-                    "test_every": int(
-                        np.median(
-                            [b - a for s in c.seeds for a, b in itertools.pairwise(sorted(norm[s]))]
-                            or [max(max(norm[s]) for s in c.seeds)]
-                        )
-                    ),
+                    "last_steps": last,
+                    "test_every": int(np.median(gaps or [max(last.values())])),
                     "expert_steps": c.x_offset,
                     "reach": {
                         str(t): {s: first_reach(norm[s], t) for s in c.seeds}
@@ -441,12 +444,16 @@ def reach_rows(data: Mapping[str, Mapping[str, Curves]]) -> list[dict[str, Any]]
 def reach_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
     """One line per task and method: per threshold, each seed's first crossing in own steps
     (``>N`` = not reached by its last test at N) and how many seeds got there."""
-    cols = " | ".join(f"first own steps at ≥ {t:g} (per seed)" for t in REACH_THRESHOLDS)
-    lines = [
-        f"| task | method | seeds | tested every (own steps) | {cols} | expert's training "
-        "steps (the paper's convention adds them) | folder |",
-        "|---|---|---|---|" + "---|" * len(REACH_THRESHOLDS) + "---|---|",
+    head = [
+        "task",
+        "method",
+        "seeds",
+        "tested every (own steps)",
+        *(f"first own steps at ≥ {t:g} (per seed)" for t in REACH_THRESHOLDS),
+        "expert's training steps (the paper's convention adds them)",
+        "folder",
     ]
+    lines = []
     for r in rows:
         cells = []
         for t in REACH_THRESHOLDS:
@@ -459,11 +466,10 @@ def reach_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
             cells.append(f"{', '.join(vals)} ({got} of {len(per)})")
         expert = f"{r['expert_steps']:,}" if r["expert_steps"] else "none"
         lines.append(
-            f"| {r['task']} | {r['method']} | {len(r['seeds'])} | {r['test_every']:,} | "
-            f"{' | '.join(cells)} | "
-            f"{expert} | `{r['folder']}` |"
+            [r["task"], r["method"], len(r["seeds"]), f"{r['test_every']:,}", *cells, expert]
+            + [f"`{r['folder']}`"]
         )
-    return "\n".join(lines) + "\n"
+    return md_table(head, lines) + "\n"
 
 
 #: Issue 21's budgets, own environment steps per seed: every SAC baseline to 200k on the
@@ -491,7 +497,7 @@ def coverage_rows(
     for task, targets in TARGET_STEPS.items():
         for label, target in targets.items():
             c = data.get(task, {}).get(label)
-            reached = {s: max(c.scores[s]) for s in c.seeds} if c is not None else {}
+            reached = c.reached() if c is not None else {}
             seeds = list(range(TARGET_SEEDS))
             missing = sum(max(0, target - reached.get(s, 0)) for s in seeds)
             rate = steps_per_cpu_s["sac" if label.endswith("SAC") else "trpo"]
@@ -512,21 +518,30 @@ def coverage_rows(
 
 def coverage_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
     """The coverage table: one line per task and baseline."""
-    lines = [
-        "| task | baseline | own steps reached, per seed | target (own steps per seed) | "
-        f"seeds at target (of {TARGET_SEEDS}) | own steps missing | CPU-hours to close "
-        "(training only) | folder |",
-        "|---|---|---|---|---|---|---|---|",
+    head = [
+        "task",
+        "baseline",
+        "own steps reached, per seed",
+        "target (own steps per seed)",
+        f"seeds at target (of {TARGET_SEEDS})",
+        "own steps missing",
+        "CPU-hours to close (training only)",
+        "folder",
     ]
-    for r in rows:
-        reached = ", ".join(f"seed {s}: {v:,}" for s, v in r["reached"].items()) or "not run"
-        folder = f"`{r['folder']}`" if r["folder"] else ""
-        lines.append(
-            f"| {r['task']} | {r['method']} | {reached} | {r['target']:,} | "
-            f"{r['seeds_at_target']} | {r['missing_steps']:,} | {r['missing_cpu_hours']:.1f} | "
-            f"{folder} |"
-        )
-    return "\n".join(lines) + "\n"
+    lines = [
+        [
+            r["task"],
+            r["method"],
+            ", ".join(f"seed {s}: {v:,}" for s, v in r["reached"].items()) or "not run",
+            f"{r['target']:,}",
+            r["seeds_at_target"],
+            f"{r['missing_steps']:,}",
+            f"{r['missing_cpu_hours']:.1f}",
+            f"`{r['folder']}`" if r["folder"] else "",
+        ]
+        for r in rows
+    ]
+    return md_table(head, lines) + "\n"
 
 
 def plot_comparison(task: str, methods: Mapping[str, Curves], path: Path) -> Path:

@@ -16,11 +16,11 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pandas as pd
 
+from fxdelay.common.markdown import md_table
 from fxdelay.reports.wording import (
     STD_NOTE,
     ci_text,
     interval,
-    md_table,
     p_text,
     paired_t_interval,
     seeds_text,

@@ -75,10 +75,3 @@ def paired_t_interval(diffs: Sequence[float], confidence: float = 0.95) -> Inter
     half = float(stats.t.ppf(0.5 + confidence / 2, len(d) - 1)) * se
     p = float(2 * stats.t.sf(abs(m) / se, len(d) - 1))
     return Interval(m, m - half, m + half, p)
-
-
-def md_table(header: Sequence[str], rows: Sequence[Sequence[object]]) -> str:
-    """A Markdown table."""
-    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    lines += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
-    return "\n".join(lines)
