@@ -385,18 +385,28 @@ def equal_budget_rows(data: Mapping[str, Mapping[str, Curves]]) -> list[dict[str
 
 
 def equal_budget_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
-    head = (
-        "| task | own env steps (budget of this row) | method | seeds | normalised score "
-        "(mean ± std, ddof 1) | DIDA − method, paired by seed (95 % t interval) | folder |"
-    )
-    lines = [head, "|---|---|---|---|---|---|---|"]
-    for r in rows:
-        diff = _fmt_diff(r["dida_minus"]) if "dida_minus" in r else ""
-        lines.append(
-            f"| {r['task']} | {r['own_steps']:,} | {r['method']} | {len(r['seeds'])} | "
-            f"{_fmt_ms(list(r['normalised'].values()))} | {diff} | `{r['folder']}` |"
-        )
-    return "\n".join(lines) + "\n"
+    head = [
+        "task",
+        "own env steps (budget of this row)",
+        "method",
+        "seeds",
+        "normalised score (mean ± std, ddof 1)",
+        "DIDA − method, paired by seed (95 % t interval)",
+        "folder",
+    ]
+    cells = [
+        [
+            r["task"],
+            f"{r['own_steps']:,}",
+            r["method"],
+            len(r["seeds"]),
+            _fmt_ms(list(r["normalised"].values())),
+            _fmt_diff(r["dida_minus"]) if "dida_minus" in r else "",
+            f"`{r['folder']}`",
+        ]
+        for r in rows
+    ]
+    return md_table(head, cells) + "\n"
 
 
 #: Fractions of the undelayed expert (normalised scores) whose first crossing
@@ -557,7 +567,8 @@ def plot_comparison(task: str, methods: Mapping[str, Curves], path: Path) -> Pat
     for ax, shifted in zip(axes, (False, True), strict=True):
         for label, c in methods.items():
             steps = sorted(set.intersection(*(set(v) for v in c.scores.values())))
-            ys = np.array([[c.normalised(s, c.scores[s][t]) for t in steps] for s in c.seeds])
+            per_seed = [c.normalised_curve(s) for s in c.seeds]
+            ys = np.array([[curve[t] for t in steps] for curve in per_seed])
             x = np.asarray(steps, dtype=float) + (c.x_offset if shifted else 0)
             mean = ys.mean(0)
             std = ys.std(0, ddof=1) if len(ys) > 1 else np.zeros_like(mean)
@@ -642,24 +653,34 @@ def _final30(folder: Path, c: Curves) -> dict[int, float] | None:
 
 
 def variants_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
-    lines = [
-        "| task, delay 5 | own env steps (budget of this row) | imitation step | seeds | "
-        "normalised (10 test episodes, mean ± std) | variant − today's DIDA, paired (95 % t) "
-        "| variant − the study's best variant (highest mean), paired (95 % t) "
-        "| final policy on 30 test episodes, normalised | folder |",
-        "|---|---|---|---|---|---|---|---|---|",
+    head = [
+        "task, delay 5",
+        "own env steps (budget of this row)",
+        "imitation step",
+        "seeds",
+        "normalised (10 test episodes, mean ± std)",
+        "variant − today's DIDA, paired (95 % t)",
+        "variant − the study's best variant (highest mean), paired (95 % t)",
+        "final policy on 30 test episodes, normalised",
+        "folder",
     ]
+    cells = []
     for r in rows:
-        diff = _fmt_diff(r["minus_today"]) if "minus_today" in r else ""
-        vs_best = f"vs {r['best']}: {_fmt_diff(r['minus_best'])}" if "minus_best" in r else ""
         f30 = r.get("final30")
-        f30s = _fmt_ms(list(f30.values())) if f30 else "not run"
-        lines.append(
-            f"| {r['task']} | {r['budget']:,} | {r['variant']} | {len(r['normalised'])} | "
-            f"{_fmt_ms(list(r['normalised'].values()))} | {diff} | {vs_best} | {f30s} | "
-            f"`{r['folder']}/` |"
+        cells.append(
+            [
+                r["task"],
+                f"{r['budget']:,}",
+                r["variant"],
+                len(r["normalised"]),
+                _fmt_ms(list(r["normalised"].values())),
+                _fmt_diff(r["minus_today"]) if "minus_today" in r else "",
+                f"vs {r['best']}: {_fmt_diff(r['minus_best'])}" if "minus_best" in r else "",
+                _fmt_ms(list(f30.values())) if f30 else "not run",
+                f"`{r['folder']}/`",
+            ]
         )
-    return "\n".join(lines) + "\n"
+    return md_table(head, cells) + "\n"
 
 
 def variants_summary(rows: Sequence[Mapping[str, Any]]) -> str:
@@ -726,27 +747,40 @@ def expert_speed_rows(root: Path) -> list[dict[str, Any]]:
 def expert_speed_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
     firsts = list(dict.fromkeys(r["first"] for r in rows if "first" in r))
     first = firsts[0] if len(firsts) == 1 else "the budget's first expert"
-    lines = [
-        "| expert imitated (DIDA with belief) | task, delay 5 | own env steps (budget of "
-        "this row) | seeds | expert's undelayed return | DIDA's return (mean ± std) | "
-        f"normalised against its own expert | − {first}: return, paired (95 % t) | "
-        f"− {first}: normalised, paired (95 % t) | "
-        "final policy on 30 test episodes, normalised | folder |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+    head = [
+        "expert imitated (DIDA with belief)",
+        "task, delay 5",
+        "own env steps (budget of this row)",
+        "seeds",
+        "expert's undelayed return",
+        "DIDA's return (mean ± std)",
+        "normalised against its own expert",
+        f"− {first}: return, paired (95 % t)",
+        f"− {first}: normalised, paired (95 % t)",
+        "final policy on 30 test episodes, normalised",
+        "folder",
     ]
+    cells = []
     for r in rows:
         m, sd = mean_std(list(r["returns"].values()))
         um, _ = mean_std(list(r["undelayed"].values()))
-        ret = f"{m:,.0f}" + ("" if math.isnan(sd) else f" ± {sd:,.0f}")
-        d_ret = _fmt_diff(r["minus_first_return"], "+,.0f") if "minus_first_return" in r else ""
-        d_norm = _fmt_diff(r["minus_first_normalised"]) if "minus_first_normalised" in r else ""
         f30 = r.get("final30")
-        lines.append(
-            f"| {r['expert']} | {r['task']} | {r['budget']:,} | {len(r['returns'])} | {um:,.0f} | {ret} | "
-            f"{_fmt_ms(list(r['normalised'].values()))} | {d_ret} | {d_norm} | "
-            f"{_fmt_ms(list(f30.values())) if f30 else 'not run'} | `{r['folder']}/` |"
+        cells.append(
+            [
+                r["expert"],
+                r["task"],
+                f"{r['budget']:,}",
+                len(r["returns"]),
+                f"{um:,.0f}",
+                f"{m:,.0f}" + ("" if math.isnan(sd) else f" ± {sd:,.0f}"),
+                _fmt_ms(list(r["normalised"].values())),
+                _fmt_diff(r["minus_first_return"], "+,.0f") if "minus_first_return" in r else "",
+                _fmt_diff(r["minus_first_normalised"]) if "minus_first_normalised" in r else "",
+                _fmt_ms(list(f30.values())) if f30 else "not run",
+                f"`{r['folder']}/`",
+            ]
         )
-    return "\n".join(lines) + "\n"
+    return md_table(head, cells) + "\n"
 
 
 def delay_rows(root: Path) -> list[dict[str, Any]]:
@@ -784,24 +818,37 @@ def delay_rows(root: Path) -> list[dict[str, Any]]:
 
 
 def delay_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
-    lines = [
-        "| delay | method | own env steps | seeds | return (mean ± std) | normalised | "
-        "DIDA − method, normalised, paired by seed, each at its row's budget (95 % t) | "
-        "expert, naive | "
-        "expert, undelayed | folder |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+    head = [
+        "delay",
+        "method",
+        "own env steps",
+        "seeds",
+        "return (mean ± std)",
+        "normalised",
+        "DIDA − method, normalised, paired by seed, each at its row's budget (95 % t)",
+        "expert, naive",
+        "expert, undelayed",
+        "folder",
     ]
+    cells = []
     for r in rows:
         ret = list(r["returns"].values())
         m, sd = mean_std(ret)
-        diff = _fmt_diff(r["dida_minus"]) if "dida_minus" in r else ""
-        lines.append(
-            f"| {r['delay']} | {r['method']} | {r['steps']:,} | {len(ret)} | "
-            f"{m:.1f} ± {sd:.1f} | {_fmt_ms(list(r['normalised'].values()))} | {diff} | "
-            f"{np.mean(list(r['naive'].values())):.1f} | "
-            f"{np.mean(list(r['undelayed'].values())):.1f} | `{r['folder']}/` |"
+        cells.append(
+            [
+                r["delay"],
+                r["method"],
+                f"{r['steps']:,}",
+                len(ret),
+                f"{m:.1f} ± {sd:.1f}",
+                _fmt_ms(list(r["normalised"].values())),
+                _fmt_diff(r["dida_minus"]) if "dida_minus" in r else "",
+                f"{np.mean(list(r['naive'].values())):.1f}",
+                f"{np.mean(list(r['undelayed'].values())):.1f}",
+                f"`{r['folder']}/`",
+            ]
         )
-    return "\n".join(lines) + "\n"
+    return md_table(head, cells) + "\n"
 
 
 def plot_delays(rows: Sequence[Mapping[str, Any]], path: Path) -> Path:
