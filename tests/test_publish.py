@@ -246,9 +246,55 @@ def test_sac_speed_block_per_cpu_second_by_hand(tmp_path):
     f.parent.mkdir(parents=True)
     f.write_text(json.dumps(payload))
     md = blocks.control_sac_speed(publish.Results(tmp_path))
-    assert "| SB3 SAC (the baselines' implementation) | 1,000 | 100.0 | 1.00 | 33 |" in md
-    assert "| SBX SAC (JAX, `sbx-rl`) (sbx-rl 0.28.0) | 1,000 | 150.0 | 1.50 | 22 |" in md
+    assert "| SB3 SAC (the baselines' implementation) | 1,000 | 1 | 100.0 | 1.00 | 33 |" in md
+    assert "| SBX SAC (JAX, `sbx-rl`) (sbx-rl 0.28.0) | 1,000 | 1 | 150.0 | 1.50 | 22 |" in md
     assert "train every 50" not in md  # a case the file lacks is left out, not made up
+    assert "carry no interval" in md
+
+
+def test_sac_speed_block_rounds_give_t_intervals_by_hand(tmp_path):
+    """Three rounds: SB3 at 100 steps per CPU-s each round, SBX at 150, 160, 170. Ratios
+    per round 1.5, 1.6, 1.7: mean 1.6, std 0.1, se 0.1/sqrt(3), t(0.975, 2) = 4.303, so
+    1.6 ± 0.248 = [1.35, 1.85], faster beyond noise; SBX's rate 160 ± 4.303 * 10/sqrt(3)
+    = [135.2, 184.8], and 200,000 / 160 / 60 = 20.8 CPU-minutes."""
+    import json
+
+    from fxdelay.reports import blocks
+
+    def case(rates, steps=1000):
+        return {
+            "steps": steps,
+            "steps_per_cpu_s": sum(rates) / len(rates),
+            "runs": [{"steps": steps, "steps_per_cpu_s": x} for x in rates],
+        }
+
+    payload = {
+        "command": "python benchmarks/bench_control_sac.py --repeats 3",
+        "measured_at_utc": "2026-01-01 00:00",
+        "what": "training steps/s",
+        "machine": {"cores": 2, "load_average": [1.0, 1.0, 1.0]},
+        "results": {
+            "sb3_sac": case([100.0, 100.0, 100.0]),
+            "sbx_sac": case([150.0, 160.0, 170.0]),
+            "sb3_sac_train_every_50": case([90.0, 100.0, 110.0]),
+            "sb3_trpo": case([50.0, 60.0, 70.0], steps=8192),
+        },
+    }
+    f = tmp_path / blocks.BENCH_CONTROL_SAC
+    f.parent.mkdir(parents=True)
+    f.write_text(json.dumps(payload))
+    md = blocks.control_sac_speed(publish.Results(tmp_path))
+    assert (
+        "| SB3 SAC (the baselines' implementation) | 1,000 | 3 | 100.0 [100.0, 100.0] | 1.00 | 33 |"
+        in md
+    )
+    assert "| 1,000 | 3 | 160.0 [135.2, 184.8] | 1.60 [1.35, 1.85] | 21 |" in md
+    assert "SBX SAC: faster than SB3 SAC beyond noise" in md
+    # ratios 0.9, 1.0, 1.1: the interval [0.75, 1.25] holds 1
+    assert "| 1,000 | 3 | 100.0 [75.2, 124.8] | 1.00 [0.75, 1.25] | 33 |" in md
+    assert 'SB3 SAC, "train every 50 steps": no detectable difference from SB3 SAC' in md
+    # ratios 0.5, 0.6, 0.7: [0.35, 0.85] excludes 1 on the slow side
+    assert "SB3-contrib TRPO: slower than SB3 SAC beyond noise" in md
 
 
 def test_variants_seeds_block_signs_by_hand(tmp_path):

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import re
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
@@ -751,41 +751,74 @@ SAC_IMPLEMENTATIONS = {
 }
 
 
+def _rounds(case: dict[str, Any]) -> list[float]:
+    """A bench case's rate per CPU-second in each round (one value for a single timing)."""
+    runs = [r for r in case.get("runs", [case]) if "steps_per_cpu_s" in r]
+    return [float(r["steps_per_cpu_s"]) for r in runs]
+
+
 def control_sac_speed(results: Results) -> str:
-    """Training steps per CPU-second of each SAC implementation and of TRPO, measured in one
-    run (issue 21), and what a 200k-step baseline run costs at that rate. Per CPU-second,
-    because the wall-clock rates on a shared box swing with the other jobs' load."""
+    """Training steps per CPU-second of each SAC implementation and of TRPO, measured side
+    by side in one run (issue 21), and what a 200k-step baseline run costs at that rate.
+    Per CPU-second, because the wall-clock rates on a shared box swing with the other jobs'
+    load. The bench times every implementation once per round; the ratio to SB3 SAC is
+    taken within each round (same load) and its t interval over the rounds says whether a
+    speed-up is more than the box's noise."""
     b = results.json(BENCH_CONTROL_SAC)
     r = b["results"]
-    base = r["sb3_sac"]["steps_per_cpu_s"]
-    rows = []
+    base = _rounds(r["sb3_sac"])
+    rows, words = [], []
     for key, label in SAC_IMPLEMENTATIONS.items():
-        if key not in r:
+        if key not in r or not _rounds(r[key]):
             continue
-        v = r[key]
+        v, rates = r[key], _rounds(r[key])
         versions = ", ".join(f"{k} {x}" for k, x in v.get("versions", {}).items())
-        rate = v["steps_per_cpu_s"]
+        rate = paired_t_interval(rates)
+        n = min(len(rates), len(base))
+        ratio = paired_t_interval([rates[i] / base[i] - 1 for i in range(n)])
+        ratio_text = f"{ratio.estimate + 1:.2f}"
+        if n >= 2 and key != "sb3_sac":
+            ratio_text += f" [{ratio.low + 1:.2f}, {ratio.high + 1:.2f}]"
+            if not ratio.excludes_zero:
+                verdict_words = "no detectable difference from SB3 SAC"
+            else:
+                side = "faster" if ratio.low > 0 else "slower"
+                verdict_words = f"{side} than SB3 SAC beyond noise"
+            words.append(f"{label.split(' (')[0]}: {verdict_words}")
+        rate_text = f"{rate.estimate:,.1f}"
+        if len(rates) >= 2:
+            rate_text += f" [{rate.low:,.1f}, {rate.high:,.1f}]"
         rows.append(
             [
                 label + (f" ({versions})" if versions else ""),
                 f"{v['steps']:,}",
-                f"{rate:,.1f}",
-                f"{rate / base:.2f}",
-                f"{200_000 / rate / 60:,.0f}",
+                str(len(rates)),
+                rate_text,
+                ratio_text,
+                f"{200_000 / rate.estimate / 60:,.0f}",
             ]
         )
     head = [
         "implementation",
-        "steps timed",
-        "steps per CPU-second",
-        "× SB3 SAC",
+        "steps timed per round",
+        "rounds",
+        "steps per CPU-second (mean, 95 % t interval over rounds)",
+        "× SB3 SAC (per round, 95 % t interval)",
         "CPU-minutes per 200k steps",
     ]
     m = b["machine"]
+    load = m.get("load_average_1_5_15", m.get("load_average"))  # machine_facts renamed it
+    commit = f" at commit `{b['commit'][:7]}`" if b.get("commit") else ""
+    if len(base) >= 2:
+        tail = (
+            "Every implementation is timed once per round, the order rotating between rounds; "
+            "the ratio is taken within a round. " + "; ".join(words) + "."
+        )
+    else:
+        tail = "One timing per implementation, so the ratios carry no interval."
     return md_table(head, rows) + (
-        f"\n\nMeasured by `{b['command']}`, {b['measured_at_utc']} UTC, {b['what']}; "
-        f"{m['cores']} cores, load average {m['load_average'][0]:.1f} when it finished. "
-        "One timing per implementation, so the ratios carry no interval."
+        f"\n\nMeasured by `{b['command']}`{commit}, {b['measured_at_utc']} UTC, {b['what']}; "
+        f"{m['cores']} cores, load average {load[0]:.1f} when it finished. " + tail
     )
 
 
