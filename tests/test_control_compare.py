@@ -101,6 +101,33 @@ def test_rows_budgets_and_render(root: Path) -> None:
     assert "(beyond noise, 3 paired seeds)" in out["paragraph"]
 
 
+def test_long_budgets_get_a_row_only_where_a_baseline_reached_them(
+    root: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """DIDA at 500k alone is no comparison: the 500k and 1M rows appear only once a baseline
+    (here A-TRPO, 2 seeds to 1M) reached them, and pair DIDA with it where both did."""
+    task = "HalfCheetah-v5-d5"
+    dida = [("dida", s, 1_000_000 + k, k, 90.0) for s in (0, 1) for k in (500_000,)]
+    with open(root / "halfcheetah-dida" / task / "curves.csv", "a", newline="") as fh:
+        csv.writer(fh).writerows(dida)
+    rows_before = compare.equal_budget_rows(compare.load_comparison(root))
+    assert {r["own_steps"] for r in rows_before} == {50_000, 100_000}
+    trpo = [("a-trpo", s, k, k, 40.0) for s in (0, 1) for k in (500_000, 1_000_000)]
+    _folder(root, "trpo-HalfCheetah-v5-1000000", task, trpo, REFS)
+    registry = {
+        task: {**compare.COMPARISON[task], "A-TRPO": ("trpo-HalfCheetah-v5-1000000", "a-trpo")}
+    }
+    monkeypatch.setattr(compare, "COMPARISON", registry)
+    rows = compare.equal_budget_rows(compare.load_comparison(root))
+    keys = [(r["method"], r["own_steps"]) for r in rows if r["own_steps"] >= 500_000]
+    assert keys == [("DIDA", 500_000), ("A-TRPO", 500_000), ("A-TRPO", 1_000_000)]
+    at500 = next(r for r in rows if r["method"] == "A-TRPO" and r["own_steps"] == 500_000)
+    # seed 0: 0.9 - 0.4, seed 1: (90 - 0) / 200 - 40 / 200 = 0.25
+    assert at500["dida_minus"]["mean"] == pytest.approx((0.5 + 0.25) / 2)
+    at1m = next(r for r in rows if r["own_steps"] == 1_000_000)
+    assert at1m["dida_minus"] == {"seeds": [], "n": 0}  # DIDA never ran to 1M: no pair
+
+
 def test_first_reach_per_seed_by_hand(root: Path) -> None:
     """DIDA normalised: 50k {0.5, 0.6, 0.5}, 100k {0.8, 0.9, 0.75}; A-SAC 0.1 at 50k only."""
     assert compare.first_reach({10: 0.2, 20: 0.5, 30: 0.4}, 0.5) == 20  # ">=", first crossing

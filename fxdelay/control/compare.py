@@ -86,6 +86,10 @@ MAIN_DIDA: dict[str, str] = {
     task.rsplit("-d", 1)[0]: methods["DIDA"][0] for task, methods in COMPARISON.items()
 }
 BUDGETS: tuple[int, ...] = (50_000, 100_000, 200_000)
+#: Budgets past :data:`BUDGETS` that only some baselines were run to (TRPO to 1M): a row
+#: only where a baseline reached it, so that DIDA's own 500k result alone is not shown as
+#: a comparison.
+LONG_BUDGETS: tuple[int, ...] = (500_000, 1_000_000)
 #: DIDA's imitation variants: per task, today's DIDA folder, the budget both are read at,
 #: and label -> variant folder.
 VARIANT_STUDIES: dict[str, tuple[str, int, dict[str, str]]] = {
@@ -365,7 +369,10 @@ def equal_budget_rows(data: Mapping[str, Mapping[str, Curves]]) -> list[dict[str
     rows = []
     for task, methods in data.items():
         dida = methods.get("DIDA")
-        for budget in BUDGETS:
+        for budget in BUDGETS + LONG_BUDGETS:
+            baselines = [c for label, c in methods.items() if label != "DIDA"]
+            if budget in LONG_BUDGETS and not any(c.at(budget) for c in baselines):
+                continue
             for label, c in methods.items():
                 vals = c.at(budget)
                 if not vals:
