@@ -224,28 +224,34 @@ def test_delay_sweep_folders_stay_out_of_the_delay_5_tables(tmp_path):
     assert "paired on seeds 0, 1:" in findings and "seeds 0, 0" not in findings
 
 
-def test_sac_speed_block_per_cpu_second_by_hand(tmp_path):
-    """Ratios are per CPU-second against SB3 SAC (not the file's wall-clock ratios), and a
-    200k run costs 200,000 / rate / 60 CPU-minutes: 100 steps per CPU-s -> 33 minutes."""
+def _sac_speed_md(tmp_path, results):
+    """control.sac_speed rendered from a bench file holding ``results``."""
     import json
 
     from fxdelay.reports import blocks
 
-    case = {"steps": 1000, "steps_per_cpu_s": 100.0, "ratio_to_sb3_sac": 9.9}
     payload = {
         "command": "python benchmarks/bench_control_sac.py",
         "measured_at_utc": "2026-01-01 00:00",
         "what": "training steps/s",
         "machine": {"cores": 2, "load_average": [1.0, 1.0, 1.0]},
-        "results": {
-            "sb3_sac": case,
-            "sbx_sac": {**case, "steps_per_cpu_s": 150.0, "versions": {"sbx-rl": "0.28.0"}},
-        },
+        "results": results,
     }
     f = tmp_path / blocks.BENCH_CONTROL_SAC
     f.parent.mkdir(parents=True)
     f.write_text(json.dumps(payload))
-    md = blocks.control_sac_speed(publish.Results(tmp_path))
+    return blocks.control_sac_speed(publish.Results(tmp_path))
+
+
+def test_sac_speed_block_per_cpu_second_by_hand(tmp_path):
+    """Ratios are per CPU-second against SB3 SAC (not the file's wall-clock ratios), and a
+    200k run costs 200,000 / rate / 60 CPU-minutes: 100 steps per CPU-s -> 33 minutes."""
+    case = {"steps": 1000, "steps_per_cpu_s": 100.0, "ratio_to_sb3_sac": 9.9}
+    results = {
+        "sb3_sac": case,
+        "sbx_sac": {**case, "steps_per_cpu_s": 150.0, "versions": {"sbx-rl": "0.28.0"}},
+    }
+    md = _sac_speed_md(tmp_path, results)
     assert "| SB3 SAC (the baselines' implementation) | 1,000 | 1 | 100.0 | 1.00 | 33 |" in md
     assert "| SBX SAC (JAX, `sbx-rl`) (sbx-rl 0.28.0) | 1,000 | 1 | 150.0 | 1.50 | 22 |" in md
     assert "train every 50" not in md  # a case the file lacks is left out, not made up
@@ -257,9 +263,6 @@ def test_sac_speed_block_rounds_give_t_intervals_by_hand(tmp_path):
     per round 1.5, 1.6, 1.7: mean 1.6, std 0.1, se 0.1/sqrt(3), t(0.975, 2) = 4.303, so
     1.6 ± 0.248 = [1.35, 1.85], faster beyond noise; SBX's rate 160 ± 4.303 * 10/sqrt(3)
     = [135.2, 184.8], and 200,000 / 160 / 60 = 20.8 CPU-minutes."""
-    import json
-
-    from fxdelay.reports import blocks
 
     def case(rates, steps=1000):
         return {
@@ -268,22 +271,13 @@ def test_sac_speed_block_rounds_give_t_intervals_by_hand(tmp_path):
             "runs": [{"steps": steps, "steps_per_cpu_s": x} for x in rates],
         }
 
-    payload = {
-        "command": "python benchmarks/bench_control_sac.py --repeats 3",
-        "measured_at_utc": "2026-01-01 00:00",
-        "what": "training steps/s",
-        "machine": {"cores": 2, "load_average": [1.0, 1.0, 1.0]},
-        "results": {
-            "sb3_sac": case([100.0, 100.0, 100.0]),
-            "sbx_sac": case([150.0, 160.0, 170.0]),
-            "sb3_sac_train_every_50": case([90.0, 100.0, 110.0]),
-            "sb3_trpo": case([50.0, 60.0, 70.0], steps=8192),
-        },
+    results = {
+        "sb3_sac": case([100.0, 100.0, 100.0]),
+        "sbx_sac": case([150.0, 160.0, 170.0]),
+        "sb3_sac_train_every_50": case([90.0, 100.0, 110.0]),
+        "sb3_trpo": case([50.0, 60.0, 70.0], steps=8192),
     }
-    f = tmp_path / blocks.BENCH_CONTROL_SAC
-    f.parent.mkdir(parents=True)
-    f.write_text(json.dumps(payload))
-    md = blocks.control_sac_speed(publish.Results(tmp_path))
+    md = _sac_speed_md(tmp_path, results)
     assert (
         "| SB3 SAC (the baselines' implementation) | 1,000 | 3 | 100.0 [100.0, 100.0] | 1.00 | 33 |"
         in md

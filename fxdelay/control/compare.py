@@ -331,6 +331,11 @@ def _fmt_ms(values: Sequence[float]) -> str:
     return f"{m:.2f}" if math.isnan(s) else f"{m:.2f} ± {s:.2f}"
 
 
+def _score_cells(task: str, steps: int, label: str, normalised: Mapping[int, float]) -> list[Any]:
+    """The cells that open a score row: task, budget, method, seeds, mean ± std."""
+    return [task, f"{steps:,}", label, len(normalised), _fmt_ms(list(normalised.values()))]
+
+
 def _seeds(n: int) -> str:
     return f"{n} seed" + ("" if n == 1 else "s")
 
@@ -403,11 +408,7 @@ def equal_budget_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
     ]
     cells = [
         [
-            r["task"],
-            f"{r['own_steps']:,}",
-            r["method"],
-            len(r["seeds"]),
-            _fmt_ms(list(r["normalised"].values())),
+            *_score_cells(r["task"], r["own_steps"], r["method"], r["normalised"]),
             _fmt_diff(r["dida_minus"]) if "dida_minus" in r else "",
             f"`{r['folder']}`",
         ]
@@ -676,11 +677,7 @@ def variants_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
         f30 = r.get("final30")
         cells.append(
             [
-                r["task"],
-                f"{r['budget']:,}",
-                r["variant"],
-                len(r["normalised"]),
-                _fmt_ms(list(r["normalised"].values())),
+                *_score_cells(r["task"], r["budget"], r["variant"], r["normalised"]),
                 _fmt_diff(r["minus_today"]) if "minus_today" in r else "",
                 f"vs {r['best']}: {_fmt_diff(r['minus_best'])}" if "minus_best" in r else "",
                 _fmt_ms(list(f30.values())) if f30 else "not run",
