@@ -59,7 +59,8 @@ COMPARISON: dict[str, dict[str, tuple[str, str]]] = {
     },
     "Walker2d-v5-d5": {
         "DIDA": ("walker2d-dida", "dida"),
-        "A-SAC": ("asac-Walker2d-v5-50000", "a-sac"),
+        # 3 seeds to 200k: seeds 0-1 fresh, seed 2 the 50k folder's seed 2 continued
+        "A-SAC": ("asac-Walker2d-v5-200000", "a-sac"),
         "M-SAC": ("msac-Walker2d-v5-200000", "m-sac"),  # skipped until committed
         "A-TRPO": ("trpo-Walker2d-v5-200000", "a-trpo"),
         "M-TRPO": ("trpo-Walker2d-v5-200000", "m-trpo"),
@@ -77,13 +78,12 @@ COMPARISON: dict[str, dict[str, tuple[str, str]]] = {
 }
 #: Longer runs of a baseline on *some* of its seeds: per task and method label, folders whose
 #: seeds replace those of the :data:`COMPARISON` folder (same configuration, a larger
-#: ``--baseline-steps``). SAC to 200k own steps costs about an hour of a core per seed here,
-#: so the 200k runs arrive a seed at a time while the 3-seed 50k folder keeps the 50k row;
-#: TRPO to 1M runs the 200k configuration on (a test every 50k instead of every 25k). A
-#: folder not committed yet is skipped.
+#: ``--baseline-steps``), for runs that arrive a seed at a time: SAC to 200k own steps costs
+#: about an hour of a core per seed here (Walker2d's A-SAC came this way, and now has its
+#: own 3-seed folder), and TRPO to 1M runs the 200k configuration on (a test every 50k
+#: instead of every 25k). A folder not committed yet is skipped.
 LONGER_RUNS: dict[str, dict[str, tuple[str, ...]]] = {
     "Walker2d-v5-d5": {
-        "A-SAC": ("asac-Walker2d-v5-200000",),
         "A-TRPO": ("trpo-Walker2d-v5-1000000",),
         "M-TRPO": ("trpo-Walker2d-v5-1000000",),
     },
