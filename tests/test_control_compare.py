@@ -125,7 +125,11 @@ def test_long_budgets_get_a_row_only_where_a_baseline_reached_them(
     # seed 0: 0.9 - 0.4, seed 1: (90 - 0) / 200 - 40 / 200 = 0.25
     assert at500["dida_minus"]["mean"] == pytest.approx((0.5 + 0.25) / 2)
     at1m = next(r for r in rows if r["own_steps"] == 1_000_000)
-    assert at1m["dida_minus"] == {"seeds": [], "n": 0}  # DIDA never ran to 1M: no pair
+    assert "dida_minus" not in at1m  # DIDA never ran to 1M: no pair, and the row says so
+    # 40 / 100 and 40 / 200: 0.30 ± 0.14
+    assert "| 1,000,000 | A-TRPO | 2 | 0.30 ± 0.14 | DIDA not run to this budget |" in (
+        compare.equal_budget_markdown(rows)
+    )
 
 
 def test_first_reach_per_seed_by_hand(root: Path) -> None:

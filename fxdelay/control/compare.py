@@ -398,7 +398,10 @@ def equal_budget_rows(data: Mapping[str, Mapping[str, Curves]]) -> list[dict[str
                     "folder": c.folders(list(vals)),
                 }
                 if dida is not None and label != "DIDA":
-                    row["dida_minus"] = paired_difference(dida.at(budget), vals)
+                    if dida.at(budget):
+                        row["dida_minus"] = paired_difference(dida.at(budget), vals)
+                    else:  # TRPO to 1M, DIDA to 500k: nothing to pair, and the row says so
+                        row["note"] = "DIDA not run to this budget"
                 rows.append(row)
     return rows
 
@@ -416,7 +419,7 @@ def equal_budget_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
     cells = [
         [
             *_score_cells(r["task"], r["own_steps"], r["method"], r["normalised"]),
-            _fmt_diff(r["dida_minus"]) if "dida_minus" in r else "",
+            _fmt_diff(r["dida_minus"]) if "dida_minus" in r else r.get("note", ""),
             f"`{r['folder']}`",
         ]
         for r in rows
@@ -921,7 +924,9 @@ def summary_paragraph(payload: Mapping[str, Any]) -> str:
             if label == "DIDA":
                 continue
             budgets = [
-                b for b in BUDGETS if (task, label, b) in by_key and (task, "DIDA", b) in by_key
+                b
+                for b in BUDGETS + LONG_BUDGETS
+                if (task, label, b) in by_key and (task, "DIDA", b) in by_key
             ]
             if not budgets:
                 continue
