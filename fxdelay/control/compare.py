@@ -599,6 +599,10 @@ def plot_comparison(task: str, methods: Mapping[str, Curves], path: Path) -> Pat
         ]
         ax.axhline(float(np.mean(naive)), color="tab:red", linestyle=":", label="expert, naive")
         ax.set_xscale("log" if shifted else "linear")
+        if not shifted:  # own steps in thousands ("200k"), not matplotlib's "1e6" offset
+            ax.xaxis.set_major_formatter(
+                matplotlib.ticker.FuncFormatter(lambda x, _: f"{x / 1000:,.0f}k")
+            )
         ax.set_xlabel(
             "own + expert's training steps (paper's convention)" if shifted else "own env steps"
         )
