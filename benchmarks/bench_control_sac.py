@@ -36,6 +36,7 @@ import os
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -161,7 +162,7 @@ def main(argv: list[str] | None = None) -> int:
     from fxdelay.common.manifest import library_versions, write_json_atomic
 
     load_before = os.getloadavg()
-    cases: dict[str, Any] = {
+    cases: dict[str, Callable[[], dict[str, Any]]] = {
         "sb3_sac": lambda: _time_sac("sb3", a.env, a.sac_steps),
         "sb3_sac_train_every_50": lambda: _time_sac(
             "sb3", a.env, a.sac_steps, train_freq=50, gradient_steps=50

@@ -382,11 +382,11 @@ def equal_budget_rows(data: Mapping[str, Mapping[str, Curves]]) -> list[dict[str
     for task, methods in data.items():
         dida = methods.get("DIDA")
         for budget in BUDGETS + LONG_BUDGETS:
-            baselines = [c for label, c in methods.items() if label != "DIDA"]
-            if budget in LONG_BUDGETS and not any(c.at(budget) for c in baselines):
+            at = {label: c.at(budget) for label, c in methods.items()}  # seeds that got there
+            if budget in LONG_BUDGETS and not any(v for k, v in at.items() if k != "DIDA"):
                 continue
             for label, c in methods.items():
-                vals = c.at(budget)
+                vals = at[label]
                 if not vals:
                     continue
                 row: dict[str, Any] = {
@@ -398,8 +398,8 @@ def equal_budget_rows(data: Mapping[str, Mapping[str, Curves]]) -> list[dict[str
                     "folder": c.folders(list(vals)),
                 }
                 if dida is not None and label != "DIDA":
-                    if dida.at(budget):
-                        row["dida_minus"] = paired_difference(dida.at(budget), vals)
+                    if at["DIDA"]:
+                        row["dida_minus"] = paired_difference(at["DIDA"], vals)
                     else:  # TRPO to 1M, DIDA to 500k: nothing to pair, and the row says so
                         row["note"] = "DIDA not run to this budget"
                 rows.append(row)

@@ -765,13 +765,15 @@ def control_sac_speed(results: Results) -> str:
     taken within each round (same load) and its t interval over the rounds says whether a
     speed-up is more than the box's noise."""
     b = results.json(BENCH_CONTROL_SAC)
+    _, facts = _bench(results, BENCH_CONTROL_SAC)
     r = b["results"]
     base = _rounds(r["sb3_sac"])
     rows, words = [], []
     for key, label in SAC_IMPLEMENTATIONS.items():
-        if key not in r or not _rounds(r[key]):
+        v = r.get(key, {})
+        rates = _rounds(v)
+        if not rates:
             continue
-        v, rates = r[key], _rounds(r[key])
         versions = ", ".join(f"{k} {x}" for k, x in v.get("versions", {}).items())
         rate = paired_t_interval(rates)
         n = min(len(rates), len(base))
@@ -806,9 +808,6 @@ def control_sac_speed(results: Results) -> str:
         "× SB3 SAC (per round, 95 % t interval)",
         "CPU-minutes per 200k steps",
     ]
-    m = b["machine"]
-    load = m.get("load_average_1_5_15", m.get("load_average"))  # machine_facts renamed it
-    commit = f" at commit `{b['commit'][:7]}`" if b.get("commit") else ""
     if len(base) >= 2:
         tail = (
             "Every implementation is timed once per round, the order rotating between rounds; "
@@ -816,10 +815,7 @@ def control_sac_speed(results: Results) -> str:
         )
     else:
         tail = "One timing per implementation, so the ratios carry no interval."
-    return md_table(head, rows) + (
-        f"\n\nMeasured by `{b['command']}`{commit}, {b['measured_at_utc']} UTC, {b['what']}; "
-        f"{m['cores']} cores, load average {load[0]:.1f} when it finished. " + tail
-    )
+    return md_table(head, rows) + (f"\n\nMeasured by {facts} ({b['what']}). " + tail)
 
 
 def control_coverage(results: Results) -> str:
