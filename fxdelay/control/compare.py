@@ -87,6 +87,10 @@ LONGER_RUNS: dict[str, dict[str, tuple[str, ...]]] = {
         "A-TRPO": ("trpo-Walker2d-v5-1000000",),
         "M-TRPO": ("trpo-Walker2d-v5-1000000",),
     },
+    "Reacher-v5-d5": {
+        "A-TRPO": ("trpo-Reacher-v5-1000000",),
+        "M-TRPO": ("trpo-Reacher-v5-1000000",),
+    },
 }
 #: Per env id, the folder of DIDA's main run (what the published control blocks use).
 MAIN_DIDA: dict[str, str] = {
