@@ -43,8 +43,10 @@ from fxdelay.common.markdown import md_table
 COMPARISON: dict[str, dict[str, tuple[str, str]]] = {
     "Pendulum-v1-d5": {
         "DIDA": ("pendulum-dida10", "dida"),
-        "A-SAC": ("pendulum-dida", "a-sac"),
-        "M-SAC": ("pendulum-dida", "m-sac"),
+        # 3 fresh seeds each to the 100k target (issue 13's 50k runs in pendulum-dida/ kept
+        # no checkpoint; they stay committed and feed the delay sweep's delay-5 point)
+        "A-SAC": ("asac-Pendulum-v1-100000", "a-sac"),
+        "M-SAC": ("msac-Pendulum-v1-100000", "m-sac"),
         "A-TRPO": ("trpo-Pendulum-v1-100000", "a-trpo"),
         "M-TRPO": ("trpo-Pendulum-v1-100000", "m-trpo"),
     },
