@@ -63,7 +63,7 @@ COMPARISON: dict[str, dict[str, tuple[str, str]]] = {
         "DIDA": ("walker2d-dida", "dida"),
         # 3 seeds to 200k: seeds 0-1 fresh, seed 2 the 50k folder's seed 2 continued
         "A-SAC": ("asac-Walker2d-v5-200000", "a-sac"),
-        "M-SAC": ("msac-Walker2d-v5-200000", "m-sac"),  # seeds 0-1 so far
+        "M-SAC": ("msac-Walker2d-v5-200000", "m-sac"),
         "A-TRPO": ("trpo-Walker2d-v5-200000", "a-trpo"),
         "M-TRPO": ("trpo-Walker2d-v5-200000", "m-trpo"),
     },
