@@ -9,7 +9,9 @@
 # the working tree never changes a running job; the manifests record the commit.
 set -euo pipefail
 cd "$(dirname "$0")/../../.."
-export PYTHONPATH=$PWD OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 OMP_WAIT_POLICY=passive
+# THREADS=N gives one run N torch threads (default 1: two runs side by side on this 2-core box;
+# a second thread speeds one SAC run up only a little, its matrices being small)
+export PYTHONPATH=$PWD OMP_NUM_THREADS=${THREADS:-1} MKL_NUM_THREADS=${THREADS:-1} OMP_WAIT_POLICY=passive
 PY=${PY:-/work/main/.venv/bin/python}
 mkdir -p reports/ctrl/logs
 what=${1:?usage: run_ctrl.sh pendulum-dida10|hc-variant|hc-expert|expert|pendulum-variant|variant|trpo|pendulum-delays|pendulum-delays-asac|pendulum-delays-msac|sac}
