@@ -49,7 +49,7 @@ def root(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
         }
     }
     monkeypatch.setattr(compare, "COMPARISON", registry)
-    monkeypatch.setattr(compare, "LONGER_RUNS", {task: {"A-SAC": ("asac-HalfCheetah-v5-200000",)}})
+    monkeypatch.setattr(compare, "EXTRA_RUNS", {task: {"A-SAC": ("asac-HalfCheetah-v5-200000",)}})
     dida = [
         ("dida", s, 1_000_000 + k, k, v)
         for s, k, v in (
@@ -193,8 +193,25 @@ def test_a_longer_run_replaces_its_seeds_and_the_row_names_both_folders(root: Pa
     assert rows[200_000]["folder"] == "asac-HalfCheetah-v5-200000/"
     assert rows[200_000]["seeds"] == [0]
     other = compare.Curves("x", "m-sac", {0: {1: 0.0}}, {0: REFS[0]}, 0)
-    with pytest.raises(ValueError, match="not a longer run"):
-        asac.replaced_by(other)
+    with pytest.raises(ValueError, match="not another run"):
+        asac.merged_with(other)
+
+
+def test_an_extra_run_adds_a_new_seed_however_far_but_never_shortens_one(root: Path) -> None:
+    """Walker2d's M-SAC case: seeds 0-2 reach 50k in the registry's folder, seed 3 arrives
+    in its own folder having reached only 20k. It is added (the 50k row keeps 3 seeds, and
+    the seed's own 20k test is there); a folder whose seed 0 stops at 20k is refused, since
+    it would replace seed 0's 50k curve with a shorter one."""
+    task = "HalfCheetah-v5-d5"
+    refs3 = {3: {"undelayed": 100.0, "naive": 0.0, "random": 0.0}}
+    _folder(root, "asac-HalfCheetah-v5-200000", task, [("a-sac", 3, 20_000, 20_000, 40.0)], refs3)
+    asac = compare.load_comparison(root)[task]["A-SAC"]
+    assert asac.reached() == {0: 50_000, 1: 50_000, 2: 50_000, 3: 20_000}
+    assert asac.at(50_000) == pytest.approx({0: 0.1, 1: 0.1, 2: 0.1})
+    assert asac.at(20_000) == pytest.approx({3: 0.4})
+    short = compare.Curves("short", "a-sac", {0: {20_000: 1.0}}, {0: REFS[0]}, 0)
+    with pytest.raises(ValueError, match="stops sooner .* seed\\(s\\) 0"):
+        asac.merged_with(short)
 
 
 def test_msac_joins_the_delay_sweep_at_asacs_budget() -> None:

@@ -78,14 +78,17 @@ COMPARISON: dict[str, dict[str, tuple[str, str]]] = {
         "M-TRPO": ("trpo-Reacher-v5-200000", "m-trpo"),
     },
 }
-#: Longer runs of a baseline on *some* of its seeds: per task and method label, folders whose
-#: seeds replace those of the :data:`COMPARISON` folder (same configuration, a larger
-#: ``--baseline-steps``), for runs that arrive a seed at a time: SAC to 200k own steps costs
-#: about an hour of a core per seed here (Walker2d's A-SAC came this way, and now has its
-#: own 3-seed folder), and TRPO to 1M runs the 200k configuration on (a test every 50k
-#: instead of every 25k). A folder not committed yet is skipped.
-LONGER_RUNS: dict[str, dict[str, tuple[str, ...]]] = {
+#: Other runs of a baseline on *some* of its seeds: per task and method label, folders whose
+#: seeds are merged into the :data:`COMPARISON` folder's (same configuration, own steps
+#: counted the same way), for runs that arrive a seed at a time. A seed there that the
+#: COMPARISON folder also has replaces it, which is allowed only for a run at least as long
+#: (TRPO to 1M runs the 200k configuration on, a test every 50k instead of every 25k); a
+#: seed the COMPARISON folder lacks is added, however far it got (Walker2d's M-SAC seed 2
+#: reached 100k in the stop it ran: SAC to 200k costs one to three hours of a core per seed
+#: here). A folder not committed yet is skipped.
+EXTRA_RUNS: dict[str, dict[str, tuple[str, ...]]] = {
     "Walker2d-v5-d5": {
+        "M-SAC": ("msac-Walker2d-v5-100000",),
         "A-TRPO": ("trpo-Walker2d-v5-1000000",),
         "M-TRPO": ("trpo-Walker2d-v5-1000000",),
     },
@@ -253,12 +256,20 @@ class Curves:
         names = dict.fromkeys(self.seed_folders.get(s, self.folder) for s in sorted(seeds))
         return " + ".join(f"{n}/" for n in names)
 
-    def replaced_by(self, longer: Curves) -> Curves:
-        """These curves with every seed of ``longer`` (a longer run of the same method and
-        configuration) taken from it instead; the references are per seed, so they move
-        with their seed."""
+    def merged_with(self, longer: Curves) -> Curves:
+        """These curves with every seed of ``longer`` (another run of the same method and
+        configuration) taken from it: a seed these curves lack is added, one they have is
+        replaced, and a replacement that stops sooner is refused (it would drop tests).
+        The references are per seed, so they move with their seed."""
         if longer.method != self.method or longer.x_offset != self.x_offset:
-            raise ValueError(f"{longer.folder} is not a longer run of {self.folder}")
+            raise ValueError(f"{longer.folder} is not another run of {self.folder}")
+        mine, theirs = self.reached(), longer.reached()
+        short = [s for s in theirs if s in mine and theirs[s] < mine[s]]
+        if short:
+            raise ValueError(
+                f"{longer.folder} stops sooner than {self.folder} on seed(s) "
+                f"{', '.join(map(str, short))}: it would replace longer curves"
+            )
         seed_folders = dict(self.seed_folders) | {s: longer.folder for s in longer.scores}
         return Curves(
             self.folder,
@@ -371,10 +382,10 @@ def load_comparison(root: Path) -> dict[str, dict[str, Curves]]:
         got = {}
         for label, (folder, method) in methods.items():
             c = read_curves(root, folder, task, method)
-            for longer in LONGER_RUNS.get(task, {}).get(label, ()):
+            for longer in EXTRA_RUNS.get(task, {}).get(label, ()):
                 extra = read_curves(root, longer, task, method)
                 if extra is not None:
-                    c = extra if c is None else c.replaced_by(extra)
+                    c = extra if c is None else c.merged_with(extra)
             if c is not None:
                 got[label] = c
         if got:
