@@ -74,6 +74,8 @@ COMPARISON: dict[str, dict[str, tuple[str, str]]] = {
     },
     "Reacher-v5-d5": {
         "DIDA": ("reacher-dida", "dida"),
+        # 3 seeds to 50k own steps, a test every 5k: what fitted in the stop it ran
+        "A-SAC": ("asac-Reacher-v5-50000", "a-sac"),
         "A-TRPO": ("trpo-Reacher-v5-200000", "a-trpo"),
         "M-TRPO": ("trpo-Reacher-v5-200000", "m-trpo"),
     },
