@@ -258,26 +258,26 @@ class Curves:
         names = dict.fromkeys(self.seed_folders.get(s, self.folder) for s in sorted(seeds))
         return " + ".join(f"{n}/" for n in names)
 
-    def merged_with(self, longer: Curves) -> Curves:
-        """These curves with every seed of ``longer`` (another run of the same method and
+    def merged_with(self, other: Curves) -> Curves:
+        """These curves with every seed of ``other`` (another run of the same method and
         configuration) taken from it: a seed these curves lack is added, one they have is
         replaced, and a replacement that stops sooner is refused (it would drop tests).
         The references are per seed, so they move with their seed."""
-        if longer.method != self.method or longer.x_offset != self.x_offset:
-            raise ValueError(f"{longer.folder} is not another run of {self.folder}")
-        mine, theirs = self.reached(), longer.reached()
+        if other.method != self.method or other.x_offset != self.x_offset:
+            raise ValueError(f"{other.folder} is not another run of {self.folder}")
+        mine, theirs = self.reached(), other.reached()
         short = [s for s in theirs if s in mine and theirs[s] < mine[s]]
         if short:
             raise ValueError(
-                f"{longer.folder} stops sooner than {self.folder} on seed(s) "
+                f"{other.folder} stops sooner than {self.folder} on seed(s) "
                 f"{', '.join(map(str, short))}: it would replace longer curves"
             )
-        seed_folders = dict(self.seed_folders) | {s: longer.folder for s in longer.scores}
+        seed_folders = dict(self.seed_folders) | {s: other.folder for s in other.scores}
         return Curves(
             self.folder,
             self.method,
-            dict(self.scores) | dict(longer.scores),
-            dict(self.references) | dict(longer.references),
+            dict(self.scores) | dict(other.scores),
+            dict(self.references) | dict(other.references),
             self.x_offset,
             seed_folders,
         )
@@ -384,8 +384,8 @@ def load_comparison(root: Path) -> dict[str, dict[str, Curves]]:
         got = {}
         for label, (folder, method) in methods.items():
             c = read_curves(root, folder, task, method)
-            for longer in EXTRA_RUNS.get(task, {}).get(label, ()):
-                extra = read_curves(root, longer, task, method)
+            for more in EXTRA_RUNS.get(task, {}).get(label, ()):
+                extra = read_curves(root, more, task, method)
                 if extra is not None:
                     c = extra if c is None else c.merged_with(extra)
             if c is not None:
