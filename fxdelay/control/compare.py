@@ -63,6 +63,7 @@ COMPARISON: dict[str, dict[str, tuple[str, str]]] = {
         "DIDA": ("walker2d-dida", "dida"),
         # 3 seeds to 200k: seeds 0-1 fresh, seed 2 the 50k folder's seed 2 continued
         "A-SAC": ("asac-Walker2d-v5-200000", "a-sac"),
+        # 3 seeds to 200k: seed 2 ran on through msac-Walker2d-v5-100000/'s checkpoint
         "M-SAC": ("msac-Walker2d-v5-200000", "m-sac"),
         "A-TRPO": ("trpo-Walker2d-v5-200000", "a-trpo"),
         "M-TRPO": ("trpo-Walker2d-v5-200000", "m-trpo"),
@@ -85,12 +86,11 @@ COMPARISON: dict[str, dict[str, tuple[str, str]]] = {
 #: counted the same way), for runs that arrive a seed at a time. A seed there that the
 #: COMPARISON folder also has replaces it, which is allowed only for a run at least as long
 #: (TRPO to 1M runs the 200k configuration on, a test every 50k instead of every 25k); a
-#: seed the COMPARISON folder lacks is added, however far it got (Walker2d's M-SAC seed 2
-#: reached 100k in the stop it ran: SAC to 200k costs one to three hours of a core per seed
-#: here). A folder not committed yet is skipped.
+#: seed the COMPARISON folder lacks is added, however far it got (a SAC seed that reached
+#: only part of its budget in the stop it ran: SAC to 200k costs one to three hours of a
+#: core per seed here). A folder not committed yet is skipped.
 EXTRA_RUNS: dict[str, dict[str, tuple[str, ...]]] = {
     "Walker2d-v5-d5": {
-        "M-SAC": ("msac-Walker2d-v5-100000",),
         "A-TRPO": ("trpo-Walker2d-v5-1000000",),
         "M-TRPO": ("trpo-Walker2d-v5-1000000",),
     },
