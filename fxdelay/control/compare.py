@@ -70,6 +70,8 @@ COMPARISON: dict[str, dict[str, tuple[str, str]]] = {
     },
     "Swimmer-v5-d5": {
         "DIDA": ("swimmer-dida", "dida"),
+        # 3 seeds to 50k own steps, a test every 5k: what fitted in the stop it ran
+        "A-SAC": ("asac-Swimmer-v5-50000", "a-sac"),
         "A-TRPO": ("trpo-Swimmer-v5-200000", "a-trpo"),
         "M-TRPO": ("trpo-Swimmer-v5-200000", "m-trpo"),
     },
