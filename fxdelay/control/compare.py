@@ -79,6 +79,8 @@ COMPARISON: dict[str, dict[str, tuple[str, str]]] = {
         "DIDA": ("reacher-dida", "dida"),
         # 3 seeds to 50k own steps, a test every 5k: what fitted in the stop it ran
         "A-SAC": ("asac-Reacher-v5-50000", "a-sac"),
+        # 3 seeds to 50k own steps, a test every 5k (seed 0 resumed once at 15k)
+        "M-SAC": ("msac-Reacher-v5-50000", "m-sac"),
         "A-TRPO": ("trpo-Reacher-v5-200000", "a-trpo"),
         "M-TRPO": ("trpo-Reacher-v5-200000", "m-trpo"),
     },
