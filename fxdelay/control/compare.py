@@ -72,6 +72,7 @@ COMPARISON: dict[str, dict[str, tuple[str, str]]] = {
         "DIDA": ("swimmer-dida", "dida"),
         # 3 seeds to 50k own steps, a test every 5k: what fitted in the stop it ran
         "A-SAC": ("asac-Swimmer-v5-50000", "a-sac"),
+        "M-SAC": ("msac-Swimmer-v5-50000", "m-sac"),
         "A-TRPO": ("trpo-Swimmer-v5-200000", "a-trpo"),
         "M-TRPO": ("trpo-Swimmer-v5-200000", "m-trpo"),
     },
