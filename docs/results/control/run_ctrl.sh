@@ -111,6 +111,12 @@ sac)  # METHOD=m-sac|a-sac (SB3 defaults, one thread) on ENV for STEPS, one fold
           --baseline-checkpoint-every "${EVAL:-10000}") ;;
 *) echo "unknown run $what" >&2; exit 2 ;;
 esac
+# RUNNER=ray|sequential overrides a case's runner: RUNNER=ray runs CPUS (default 2) trials at
+# once on a local Ray instance (issue 21's Reacher TRPO to 1M: six trials, two at a time)
+case "${RUNNER:-}" in
+ray) runner=(--runner ray --num-cpus "${CPUS:-2}") ;;
+sequential) runner=(--runner sequential) ;;
+esac
 git rev-parse HEAD > "reports/ctrl/$out.commit" 2>/dev/null || true
 exec nice -n 19 "$PY" -m fxdelay control sweep "${runner[@]}" --out "reports/ctrl/$out" \
     --eval-episodes 10 "${args[@]}" >>"reports/ctrl/logs/$out.log" 2>&1
