@@ -214,6 +214,37 @@ def test_an_extra_run_adds_a_new_seed_however_far_but_never_shortens_one(root: P
         asac.merged_with(short)
 
 
+def test_a_longer_rerun_that_repeats_a_seed_exactly_keeps_its_finer_tests() -> None:
+    """TRPO's case: the 200k run tests every 25k, its 1M rerun every 50k. Seed 0 repeats
+    exactly at the shared 50k test, so it keeps the 25k test as well and names both
+    folders; seed 1 differs at 50k and seed 2 shares no test, so each is replaced whole
+    by the longer run (one curve never mixes two runs that disagree)."""
+    refs = {s: REFS[0] for s in (0, 1, 2)}
+    short = compare.Curves(
+        "trpo-200k",
+        "a-trpo",
+        {0: {25_000: 1.0, 50_000: 2.0}, 1: {25_000: 1.0, 50_000: 2.0}, 2: {25_000: 1.0}},
+        refs,
+        0,
+    )
+    longer = compare.Curves(
+        "trpo-1M",
+        "a-trpo",
+        {s: {50_000: 2.0 + 0.5 * (s == 1), 100_000: 3.0} for s in (0, 1, 2)},
+        refs,
+        0,
+    )
+    m = short.merged_with(longer)
+    assert m.scores[0] == {25_000: 1.0, 50_000: 2.0, 100_000: 3.0}
+    assert m.scores[1] == {50_000: 2.5, 100_000: 3.0}
+    assert m.scores[2] == {50_000: 2.0, 100_000: 3.0}
+    assert m.reached() == {0: 100_000, 1: 100_000, 2: 100_000}
+    assert m.at(25_000) == pytest.approx({0: 0.01})
+    assert m.folders([0]) == "trpo-1M/ + trpo-200k/"
+    assert m.folders([1, 2]) == "trpo-1M/"
+    assert m.folders([0, 1, 2]) == "trpo-1M/ + trpo-200k/"
+
+
 def test_msac_joins_the_delay_sweep_at_asacs_budget() -> None:
     assert compare.DELAY_BUDGETS["M-SAC"] == compare.DELAY_BUDGETS["A-SAC"] == 20_000
     assert compare.delay_sources(10)["M-SAC"] == ("pendulum-delays-msac", "m-sac")

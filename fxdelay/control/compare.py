@@ -255,19 +255,28 @@ class Curves:
     scores: Mapping[int, Mapping[int, float]]  # seed -> own steps -> score
     references: Mapping[int, Mapping[str, float]]  # seed -> undelayed/naive/random
     x_offset: int
-    #: seed -> folder where a seed comes from another folder than :attr:`folder`
-    seed_folders: Mapping[int, str] = field(default_factory=dict)
+    #: seed -> the folder(s) a seed was read from, where that is not just :attr:`folder`
+    seed_folders: Mapping[int, tuple[str, ...]] = field(default_factory=dict)
 
     def folders(self, seeds: Sequence[int]) -> str:
         """The folder(s) the given seeds were read from, as the tables name them."""
-        names = dict.fromkeys(self.seed_folders.get(s, self.folder) for s in sorted(seeds))
+        names = dict.fromkeys(
+            n for s in sorted(seeds) for n in self.seed_folders.get(s, (self.folder,))
+        )
         return " + ".join(f"{n}/" for n in names)
 
     def merged_with(self, other: Curves) -> Curves:
         """These curves with every seed of ``other`` (another run of the same method and
         configuration) taken from it: a seed these curves lack is added, one they have is
         replaced, and a replacement that stops sooner is refused (it would drop tests).
-        The references are per seed, so they move with their seed."""
+        The references are per seed, so they move with their seed.
+
+        Where ``other`` repeats a seed's scores exactly at every test both made (a longer
+        rerun of a deterministic configuration, such as TRPO's 1M runs with a test every
+        50k beside the 200k runs with one every 25k), the seed keeps the tests only the
+        shorter run made as well: replacing it would coarsen the curve and the first
+        crossings for nothing. A seed whose scores differ at any shared test, or that shares
+        no test, is replaced whole, so one curve never mixes two runs that disagree."""
         if other.method != self.method or other.x_offset != self.x_offset:
             raise ValueError(f"{other.folder} is not another run of {self.folder}")
         mine, theirs = self.reached(), other.reached()
@@ -277,11 +286,19 @@ class Curves:
                 f"{other.folder} stops sooner than {self.folder} on seed(s) "
                 f"{', '.join(map(str, short))}: it would replace longer curves"
             )
-        seed_folders = dict(self.seed_folders) | {s: other.folder for s in other.scores}
+        scores = dict(self.scores)
+        seed_folders = dict(self.seed_folders)
+        for s, theirs_s in other.scores.items():
+            mine_s = self.scores.get(s, {})
+            shared = [k for k in theirs_s if k in mine_s]
+            repeats = bool(shared) and all(mine_s[k] == theirs_s[k] for k in shared)
+            scores[s] = {**(mine_s if repeats else {}), **theirs_s}
+            before = self.seed_folders.get(s, (self.folder,)) if repeats else ()
+            seed_folders[s] = (other.folder, *before)
         return Curves(
             self.folder,
             self.method,
-            dict(self.scores) | dict(other.scores),
+            scores,
             dict(self.references) | dict(other.references),
             self.x_offset,
             seed_folders,
