@@ -245,6 +245,25 @@ def test_a_longer_rerun_that_repeats_a_seed_exactly_keeps_its_finer_tests() -> N
     assert m.folders([0, 1, 2]) == "trpo-1M/ + trpo-200k/"
 
 
+def test_the_test_spacing_names_the_finest_gap_that_recurs() -> None:
+    """A 200k run's tests every 25k merged with its 1M rerun's every 50k: the table says
+    "25,000 to 50,000", not only the usual 50,000 beside a crossing at 25,000; a lone
+    off-grid gap (a run's last test) does not count."""
+    refs = {0: REFS[0]}
+    steps = [25_000, 50_000, 75_000, 100_000, 150_000, 200_000, 250_000, 300_000, 301_472]
+    c = compare.Curves("t", "a-trpo", {0: {k: 50.0 for k in steps}}, refs, 0)
+    (row,) = compare.reach_rows({"Swimmer-v5-d5": {"A-TRPO": c}})
+    # gaps: 25k x 3, 50k x 4, 1,472 x 1 -> median 50k, finest recurring 25k
+    assert (row["test_every"], row["test_every_finest"]) == (50_000, 25_000)
+    assert "| A-TRPO | 1 | 25,000 to 50,000 | 25,000 (1 of 1) |" in compare.reach_markdown([row])
+    even = compare.Curves(
+        "t", "a-trpo", {0: {k: 50.0 for k in (50_000, 100_000, 101_472)}}, refs, 0
+    )
+    (row,) = compare.reach_rows({"Swimmer-v5-d5": {"A-TRPO": even}})
+    assert (row["test_every"], row["test_every_finest"]) == (50_000, 50_000)
+    assert "| A-TRPO | 1 | 50,000 | 50,000 (1 of 1) |" in compare.reach_markdown([row])
+
+
 def test_msac_joins_the_delay_sweep_at_asacs_budget() -> None:
     assert compare.DELAY_BUDGETS["M-SAC"] == compare.DELAY_BUDGETS["A-SAC"] == 20_000
     assert compare.delay_sources(10)["M-SAC"] == ("pendulum-delays-msac", "m-sac")

@@ -23,9 +23,9 @@ from __future__ import annotations
 
 import argparse
 import csv
-import itertools
 import json
 import math
+from collections import Counter
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -90,7 +90,8 @@ COMPARISON: dict[str, dict[str, tuple[str, str]]] = {
 #: seeds are merged into the :data:`COMPARISON` folder's (same configuration, own steps
 #: counted the same way), for runs that arrive a seed at a time. A seed there that the
 #: COMPARISON folder also has replaces it, which is allowed only for a run at least as long
-#: (TRPO to 1M runs the 200k configuration on, a test every 50k instead of every 25k); a
+#: (TRPO to 1M runs the 200k configuration on, a test every 50k instead of every 25k, and
+#: repeats it exactly, so the 200k run's finer tests are kept: :meth:`Curves.merged_with`); a
 #: seed the COMPARISON folder lacks is added, however far it got (a SAC seed that reached
 #: only part of its budget in the stop it ran: SAC to 200k costs one to three hours of a
 #: core per seed here). A folder not committed yet is skipped.
@@ -102,6 +103,14 @@ EXTRA_RUNS: dict[str, dict[str, tuple[str, ...]]] = {
     "Reacher-v5-d5": {
         "A-TRPO": ("trpo-Reacher-v5-1000000",),
         "M-TRPO": ("trpo-Reacher-v5-1000000",),
+    },
+    "Swimmer-v5-d5": {
+        "A-TRPO": ("trpo-Swimmer-v5-1000000",),
+        "M-TRPO": ("trpo-Swimmer-v5-1000000",),
+    },
+    "HalfCheetah-v5-d5": {
+        "A-TRPO": ("trpo-HalfCheetah-v5-1000000",),
+        "M-TRPO": ("trpo-HalfCheetah-v5-1000000",),
     },
 }
 #: Per env id, the folder of DIDA's main run (what the published control blocks use).
@@ -489,16 +498,21 @@ def reach_rows(data: Mapping[str, Mapping[str, Curves]]) -> list[dict[str, Any]]
         for label, c in methods.items():
             norm = {s: c.normalised_curve(s) for s in c.seeds}
             last = c.reached()
-            # the resolution of a crossing: the usual gap between two tests (the median,
-            # since a run's last test may sit off its grid)
-            gaps = [b - a for s in c.seeds for a, b in itertools.pairwise(sorted(norm[s]))]
+            # the resolution of a crossing: the usual gap between two tests (the most common,
+            # since a run's last test may sit off its grid), and the finest gap that recurs
+            # in a seed's curve (a 200k run's every 25k merged with its 1M rerun's every 50k)
+            per_seed = [Counter(np.diff(sorted(norm[s])).tolist()) for s in c.seeds]
+            gaps = sum(per_seed, Counter())
+            usual = max(gaps, key=lambda g: (gaps[g], g), default=max(last.values()))
+            finest = min((g for n in per_seed for g, k in n.items() if k >= 2), default=usual)
             rows.append(
                 {
                     "task": task,
                     "method": label,
                     "seeds": c.seeds,
                     "last_steps": last,
-                    "test_every": int(np.median(gaps or [max(last.values())])),
+                    "test_every": int(usual),
+                    "test_every_finest": int(min(finest, usual)),
                     "expert_steps": c.x_offset,
                     "reach": {
                         str(t): {s: first_reach(norm[s], t) for s in c.seeds}
@@ -534,9 +548,10 @@ def reach_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
             got = sum(v is not None for v in per.values())
             cells.append(f"{', '.join(vals)} ({got} of {len(per)})")
         expert = f"{r['expert_steps']:,}" if r["expert_steps"] else "none"
+        finest, usual = r.get("test_every_finest", r["test_every"]), r["test_every"]
+        every = f"{usual:,}" if finest == usual else f"{finest:,} to {usual:,}"
         lines.append(
-            [r["task"], r["method"], len(r["seeds"]), f"{r['test_every']:,}", *cells, expert]
-            + [f"`{r['folder']}`"]
+            [r["task"], r["method"], len(r["seeds"]), every, *cells, expert] + [f"`{r['folder']}`"]
         )
     return md_table(head, lines) + "\n"
 
