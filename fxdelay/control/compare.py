@@ -112,6 +112,10 @@ EXTRA_RUNS: dict[str, dict[str, tuple[str, ...]]] = {
         "A-TRPO": ("trpo-HalfCheetah-v5-1000000",),
         "M-TRPO": ("trpo-HalfCheetah-v5-1000000",),
     },
+    "Pendulum-v1-d5": {
+        "A-TRPO": ("trpo-Pendulum-v1-1000000",),
+        "M-TRPO": ("trpo-Pendulum-v1-1000000",),
+    },
 }
 #: Per env id, the folder of DIDA's main run (what the published control blocks use).
 MAIN_DIDA: dict[str, str] = {
