@@ -14,7 +14,7 @@ cd "$(dirname "$0")/../../.."
 export PYTHONPATH=$PWD OMP_NUM_THREADS=${THREADS:-1} MKL_NUM_THREADS=${THREADS:-1} OMP_WAIT_POLICY=passive
 PY=${PY:-/work/main/.venv/bin/python}
 mkdir -p reports/ctrl/logs
-what=${1:?usage: run_ctrl.sh pendulum-dida10|hc-variant|hc-expert|expert|pendulum-variant|variant|trpo|pendulum-delays|pendulum-delays-asac|pendulum-delays-msac|sac}
+what=${1:?usage: run_ctrl.sh pendulum-dida10|dida|hc-variant|hc-expert|expert|pendulum-variant|variant|trpo|pendulum-delays|pendulum-delays-asac|pendulum-delays-msac|sac}
 seed_refs() {  # reuse the committed reference (expert) trials of a task: same spec, same seeds
     local src=docs/results/control/$1/trials/$2/expert dst=reports/ctrl/$3/trials/$2
     [ -d "$src" ] && mkdir -p "$dst" && cp -rn "$src" "$dst/" || true
@@ -81,6 +81,15 @@ trpo)  # M-TRPO and A-TRPO (SB3-contrib defaults; RL-Zoo's on Pendulum) on ENV f
     args=(--envs "$env" --methods ${METHODS:-m-trpo a-trpo} --seeds ${SEEDS:-0 1 2}
           --baseline-steps "${STEPS:-100000}" --baseline-eval-every "${EVAL:-10000}"
           --baseline-checkpoint-every "${EVAL:-10000}") ;;
+dida)  # DIDA itself (the paper's MSE, every default) on ENV for ITER x 10k own steps, SEEDS,
+    # a test every 5 iterations, the main folder's expert references: issue 21's DIDA to 1M
+    # beside the TRPO 1M runs (the main <task>-dida/ folders stop at 500k)
+    env=${ENV:?ENV=Swimmer-v5|Walker2d-v5|HalfCheetah-v5}
+    short=$(echo "${env%-v*}" | tr '[:upper:]' '[:lower:]')
+    out=$short-dida-${ITER:-100}it
+    seed_refs "$short-dida" "$env-d5" "$out"
+    args=(--envs "$env" --methods dida --seeds ${SEEDS:-0 1 2} --iterations "${ITER:-100}"
+          --eval-every 5) ;;
 pendulum-delays)  # final return vs delay: DIDA (ITER x 10k) and the TRPO baselines (STEPS).
     # The committed trials (DIDA, the expert references) are read back, so adding
     # METHODS="dida m-trpo a-trpo" runs only the baselines and the aggregate keeps DIDA
