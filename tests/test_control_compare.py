@@ -50,6 +50,7 @@ def root(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
     }
     monkeypatch.setattr(compare, "COMPARISON", registry)
     monkeypatch.setattr(compare, "EXTRA_RUNS", {task: {"A-SAC": ("asac-HalfCheetah-v5-200000",)}})
+    monkeypatch.setattr(compare, "DIDA_RERUNS", {task: "halfcheetah-dida-100it"})
     dida = [
         ("dida", s, 1_000_000 + k, k, v)
         for s, k, v in (
@@ -130,6 +131,56 @@ def test_long_budgets_get_a_row_only_where_a_baseline_reached_them(
     assert "| 1,000,000 | A-TRPO | 2 | 0.30 ± 0.14 | DIDA not run to this budget |" in (
         compare.equal_budget_markdown(rows)
     )
+
+
+def test_a_dida_rerun_is_its_own_curve_and_the_only_pairing_past_the_main_run(
+    root: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """DIDA's rerun to 1M (not bit-identical to the main run) is a second DIDA curve: its
+    rows pair the main run with it (DIDA − rerun), every baseline row pairs with both where
+    both reached the budget, and past the main run's last test (1M) the rerun is the only
+    pairing. Normalised (REFS): main DIDA 50k {0.5, 0.6}; rerun 50k {0.4, 0.55}, 1M {0.9,
+    0.9}; A-TRPO 50k and 1M {0.4, 0.2}."""
+    task = "HalfCheetah-v5-d5"
+    rerun = [
+        ("dida", s, 1_000_000 + k, k, v)
+        for s, k, v in (
+            (0, 50_000, 40.0),
+            (1, 50_000, 110.0),
+            (0, 1_000_000, 90.0),
+            (1, 1_000_000, 180.0),
+        )
+    ]
+    _folder(root, "halfcheetah-dida-100it", task, rerun, {0: REFS[0], 1: REFS[1]})
+    trpo = [("a-trpo", s, k, k, 40.0) for s in (0, 1) for k in (50_000, 1_000_000)]
+    _folder(root, "trpo-HalfCheetah-v5-1000000", task, trpo, {0: REFS[0], 1: REFS[1]})
+    registry = {
+        task: {**compare.COMPARISON[task], "A-TRPO": ("trpo-HalfCheetah-v5-1000000", "a-trpo")}
+    }
+    monkeypatch.setattr(compare, "COMPARISON", registry)
+    data = compare.load_comparison(root)
+    assert list(data[task]) == ["DIDA", compare.RERUN_LABEL, "A-SAC", "A-TRPO"]
+    assert data[task][compare.RERUN_LABEL].x_offset == 1_000_000
+    rows = {(r["method"], r["own_steps"]): r for r in compare.equal_budget_rows(data)}
+    # the rerun's own row: DIDA − rerun on seeds 0, 1 = 0.1, 0.05
+    assert rows[(compare.RERUN_LABEL, 50_000)]["dida_minus"]["mean"] == pytest.approx(0.075)
+    at50 = rows[("A-TRPO", 50_000)]
+    assert at50["dida_minus"]["mean"] == pytest.approx((0.1 + 0.4) / 2)
+    assert at50["rerun_minus"]["mean"] == pytest.approx((0.0 + 0.35) / 2)
+    at1m = rows[("A-TRPO", 1_000_000)]
+    assert "dida_minus" not in at1m and "note" not in at1m
+    assert at1m["rerun_minus"]["mean"] == pytest.approx((0.5 + 0.7) / 2)
+    assert rows[(compare.RERUN_LABEL, 1_000_000)]["note"] == "DIDA not run to this budget"
+    md = compare.equal_budget_markdown(list(rows.values()))
+    assert "| 1,000,000 | A-TRPO | 2 | 0.30 ± 0.14 | rerun: +0.60 [" in md
+    # t(0.975, 1) = 12.706: main 0.25 ± 12.706 * 0.15, rerun 0.175 ± 12.706 * 0.175
+    assert (
+        "| 0.30 ± 0.14 | +0.25 [-1.66, +2.16] (no detectable difference, 2 paired seeds); "
+        "rerun: +0.18 [-2.05, +2.40] (no detectable difference, 2 paired seeds) |"
+    ) in md
+    # the README's summary pairs with the main run only, never with the rerun as a baseline
+    payload = {"equal_budget": list(rows.values())}
+    assert compare.RERUN_LABEL not in compare.summary_paragraph(payload)
 
 
 def test_first_reach_per_seed_by_hand(root: Path) -> None:

@@ -117,6 +117,18 @@ EXTRA_RUNS: dict[str, dict[str, tuple[str, ...]]] = {
         "M-TRPO": ("trpo-Pendulum-v1-1000000",),
     },
 }
+#: DIDA rerun to 1M own steps beside TRPO's 1M runs (``run_ctrl.sh dida``), with today's
+#: code: not bit-identical to the 500k main folders of 2026-12-12 (the code has changed
+#: since), so it is a second DIDA curve under its own label, never more tests of the first.
+#: The baselines are paired with it too: at a budget the main run did not reach (1M) it is
+#: the only pairing, and below that it shows whether a verdict survives a rerun of DIDA.
+#: Reacher has none: its expert is a SAC trained here, not kept on this machine.
+RERUN_LABEL = "DIDA, rerun to 1M"
+DIDA_RERUNS: dict[str, str] = {
+    "HalfCheetah-v5-d5": "halfcheetah-dida-100it",
+    "Walker2d-v5-d5": "walker2d-dida-100it",
+    "Swimmer-v5-d5": "swimmer-dida-100it",
+}
 #: Per env id, the folder of DIDA's main run (what the published control blocks use).
 MAIN_DIDA: dict[str, str] = {
     task.rsplit("-d", 1)[0]: methods["DIDA"][0] for task, methods in COMPARISON.items()
@@ -425,6 +437,9 @@ def load_comparison(root: Path) -> dict[str, dict[str, Curves]]:
                     c = extra if c is None else c.merged_with(extra)
             if c is not None:
                 got[label] = c
+            rerun = DIDA_RERUNS.get(task) if label == "DIDA" else None
+            if rerun and (r := read_curves(root, rerun, task, "dida")) is not None:
+                got[RERUN_LABEL] = r  # beside DIDA's main run, in the tables and figures
         if got:
             out[task] = got
     return out
@@ -437,7 +452,9 @@ def equal_budget_rows(data: Mapping[str, Mapping[str, Curves]]) -> list[dict[str
         dida = methods.get("DIDA")
         for budget in BUDGETS + LONG_BUDGETS:
             at = {label: c.at(budget) for label, c in methods.items()}  # seeds that got there
-            if budget in LONG_BUDGETS and not any(v for k, v in at.items() if k != "DIDA"):
+            if budget in LONG_BUDGETS and not any(
+                v for k, v in at.items() if k not in ("DIDA", RERUN_LABEL)
+            ):
                 continue
             for label, c in methods.items():
                 vals = at[label]
@@ -454,7 +471,10 @@ def equal_budget_rows(data: Mapping[str, Mapping[str, Curves]]) -> list[dict[str
                 if dida is not None and label != "DIDA":
                     if at["DIDA"]:
                         row["dida_minus"] = paired_difference(at["DIDA"], vals)
-                    else:  # TRPO to 1M, DIDA to 500k: nothing to pair, and the row says so
+                    rerun = at.get(RERUN_LABEL) if label != RERUN_LABEL else None
+                    if rerun:
+                        row["rerun_minus"] = paired_difference(rerun, vals)
+                    if not at["DIDA"] and not rerun:  # nothing to pair, and the row says so
                         row["note"] = "DIDA not run to this budget"
                 rows.append(row)
     return rows
@@ -467,13 +487,19 @@ def equal_budget_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
         "method",
         "seeds",
         "normalised score (mean ± std, ddof 1)",
-        "DIDA − method, paired by seed (95 % t interval)",
+        f"DIDA − method, paired by seed (95 % t interval); rerun: {RERUN_LABEL} − method",
         "folder",
     ]
+
+    def diffs(r: Mapping[str, Any]) -> str:
+        got = [_fmt_diff(r["dida_minus"])] if "dida_minus" in r else []
+        got += [f"rerun: {_fmt_diff(r['rerun_minus'])}"] if "rerun_minus" in r else []
+        return "; ".join(got) or r.get("note", "")
+
     cells = [
         [
             *_score_cells(r["task"], r["own_steps"], r["method"], r["normalised"]),
-            _fmt_diff(r["dida_minus"]) if "dida_minus" in r else r.get("note", ""),
+            diffs(r),
             f"`{r['folder']}`",
         ]
         for r in rows
@@ -985,7 +1011,7 @@ def summary_paragraph(payload: Mapping[str, Any]) -> str:
         for label in dict.fromkeys(
             r["method"] for r in payload["equal_budget"] if r["task"] == task
         ):
-            if label == "DIDA":
+            if label in ("DIDA", RERUN_LABEL):  # the summary pairs with DIDA's main run
                 continue
             budgets = [
                 b
