@@ -30,6 +30,11 @@ def _folder(root: Path, folder: str, task: str, rows: list[tuple], refs: dict) -
     (base / "results.json").write_text(json.dumps(payload))
 
 
+def _dida_rows(points: tuple[tuple[int, int, float], ...]) -> list[tuple]:
+    """curves.csv rows of DIDA from (seed, own steps, score): x counts the expert's 1M."""
+    return [("dida", s, 1_000_000 + k, k, v) for s, k, v in points]
+
+
 REFS = {
     0: {"undelayed": 100.0, "naive": 10.0, "random": 0.0},
     1: {"undelayed": 200.0, "naive": 20.0, "random": 0.0},
@@ -51,9 +56,8 @@ def root(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
     monkeypatch.setattr(compare, "COMPARISON", registry)
     monkeypatch.setattr(compare, "EXTRA_RUNS", {task: {"A-SAC": ("asac-HalfCheetah-v5-200000",)}})
     monkeypatch.setattr(compare, "DIDA_RERUNS", {task: "halfcheetah-dida-100it"})
-    dida = [
-        ("dida", s, 1_000_000 + k, k, v)
-        for s, k, v in (
+    dida = _dida_rows(
+        (
             (0, 50_000, 50.0),
             (1, 50_000, 120.0),
             (2, 50_000, 0.0),
@@ -61,7 +65,7 @@ def root(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
             (1, 100_000, 180.0),
             (2, 100_000, 50.0),
         )
-    ]
+    )
     _folder(tmp_path, "halfcheetah-dida", task, dida, REFS)
     base = [("a-sac", s, 50_000, 50_000, v) for s, v in ((0, 10.0), (1, 20.0), (2, -80.0))]
     _folder(tmp_path, "asac-HalfCheetah-v5-50000", task, base, REFS)
@@ -142,15 +146,9 @@ def test_a_dida_rerun_is_its_own_curve_and_the_only_pairing_past_the_main_run(
     pairing. Normalised (REFS): main DIDA 50k {0.5, 0.6}; rerun 50k {0.4, 0.55}, 1M {0.9,
     0.9}; A-TRPO 50k and 1M {0.4, 0.2}."""
     task = "HalfCheetah-v5-d5"
-    rerun = [
-        ("dida", s, 1_000_000 + k, k, v)
-        for s, k, v in (
-            (0, 50_000, 40.0),
-            (1, 50_000, 110.0),
-            (0, 1_000_000, 90.0),
-            (1, 1_000_000, 180.0),
-        )
-    ]
+    rerun = _dida_rows(
+        ((0, 50_000, 40.0), (1, 50_000, 110.0), (0, 1_000_000, 90.0), (1, 1_000_000, 180.0))
+    )
     _folder(root, "halfcheetah-dida-100it", task, rerun, {0: REFS[0], 1: REFS[1]})
     trpo = [("a-trpo", s, k, k, 40.0) for s in (0, 1) for k in (50_000, 1_000_000)]
     _folder(root, "trpo-HalfCheetah-v5-1000000", task, trpo, {0: REFS[0], 1: REFS[1]})
