@@ -313,6 +313,20 @@ def test_the_test_spacing_names_the_finest_gap_that_recurs() -> None:
     assert "| A-TRPO | 1 | 50,000 | 50,000 (1 of 1) |" in compare.reach_markdown([row])
 
 
+def test_the_figure_draws_a_stretch_per_set_of_seeds_never_a_jumping_mean() -> None:
+    """TRPO's case: 5 seeds to 50k, 3 of them on to 1M. The first stretch has all 5 seeds
+    up to 50k, the second the 3 that ran on, from 50k (continuous) to 1M."""
+    refs = {s: REFS[0] for s in range(5)}
+    scores = {s: {25_000: 1.0, 50_000: 2.0} | ({1_000_000: 3.0} if s < 3 else {}) for s in range(5)}
+    c = compare.Curves("t", "a-trpo", scores, refs, 0)
+    assert compare._segments(c) == [
+        ([0, 1, 2, 3, 4], [25_000, 50_000]),
+        ([0, 1, 2], [50_000, 1_000_000]),
+    ]
+    same = compare.Curves("t", "a-trpo", {s: {25_000: 1.0} for s in range(3)}, refs, 0)
+    assert compare._segments(same) == [([0, 1, 2], [25_000])]
+
+
 def test_msac_joins_the_delay_sweep_at_asacs_budget() -> None:
     assert compare.DELAY_BUDGETS["M-SAC"] == compare.DELAY_BUDGETS["A-SAC"] == 20_000
     assert compare.delay_sources(10)["M-SAC"] == ("pendulum-delays-msac", "m-sac")

@@ -658,6 +658,25 @@ def coverage_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
     return md_table(head, lines) + "\n"
 
 
+def _segments(c: Curves) -> list[tuple[list[int], list[int]]]:
+    """The stretches of a method's curve that one set of seeds covers, for the figure: all
+    its seeds up to where the shortest stops, then the seeds that ran on (TRPO's 10 seeds
+    to 200k, 3 of them to 1M), each stretch starting at the last test of the one before so
+    that the line is continuous. A mean over a changing set of seeds would jump where a
+    seed stops; a stretch per set shows where the seed count drops instead."""
+    reach = c.reached()
+    seeds, start, out = list(c.seeds), -1, []
+    while seeds:
+        stop = min(reach[s] for s in seeds)
+        common = set.intersection(*(set(c.scores[s]) for s in seeds))
+        steps = sorted(k for k in common if start <= k <= stop)
+        if steps:
+            out.append((seeds, steps))
+            start = steps[-1]
+        seeds = [s for s in seeds if reach[s] > stop]
+    return out
+
+
 def plot_comparison(task: str, methods: Mapping[str, Curves], path: Path) -> Path:
     """Two panels: x = own environment steps, and x = own + the expert's training steps
     (the paper's convention for DIDA; the baselines have no expert, so they do not move).
@@ -670,14 +689,22 @@ def plot_comparison(task: str, methods: Mapping[str, Curves], path: Path) -> Pat
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.3), sharey=True)
     for ax, shifted in zip(axes, (False, True), strict=True):
         for label, c in methods.items():
-            steps = sorted(set.intersection(*(set(v) for v in c.scores.values())))
-            per_seed = [c.normalised_curve(s) for s in c.seeds]
-            ys = np.array([[curve[t] for t in steps] for curve in per_seed])
-            x = np.asarray(steps, dtype=float) + (c.x_offset if shifted else 0)
-            mean = ys.mean(0)
-            std = ys.std(0, ddof=1) if len(ys) > 1 else np.zeros_like(mean)
-            (line,) = ax.plot(x, mean, label=f"{label} ({len(ys)} seeds, to {steps[-1]:,})")
-            ax.fill_between(x, mean - std, mean + std, color=line.get_color(), alpha=0.2)
+            colour = None
+            for n, (seeds, steps) in enumerate(_segments(c)):
+                ys = np.array([[c.normalised_curve(s)[t] for t in steps] for s in seeds])
+                x = np.asarray(steps, dtype=float) + (c.x_offset if shifted else 0)
+                mean = ys.mean(0)
+                std = ys.std(0, ddof=1) if len(ys) > 1 else np.zeros_like(mean)
+                name = f"({len(ys)} seeds, to {steps[-1]:,})"
+                (line,) = ax.plot(
+                    x,
+                    mean,
+                    color=colour,
+                    linestyle="--" if n else "-",
+                    label=f"{label} {name}" if not n else f"{label}, the seeds run on {name}",
+                )
+                colour = line.get_color()
+                ax.fill_between(x, mean - std, mean + std, color=colour, alpha=0.2)
         ax.axhline(1.0, color="black", linestyle="--", linewidth=1, label="expert, undelayed")
         naive = [
             next(iter(methods.values())).normalised(s, r["naive"])
