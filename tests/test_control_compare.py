@@ -302,7 +302,7 @@ def test_the_test_spacing_names_the_finest_gap_that_recurs() -> None:
     steps = [25_000, 50_000, 75_000, 100_000, 150_000, 200_000, 250_000, 300_000, 301_472]
     c = compare.Curves("t", "a-trpo", {0: {k: 50.0 for k in steps}}, refs, 0)
     (row,) = compare.reach_rows({"Swimmer-v5-d5": {"A-TRPO": c}})
-    # gaps: 25k x 3, 50k x 4, 1,472 x 1 -> median 50k, finest recurring 25k
+    # gaps: 25k x 3, 50k x 4, 1,472 x 1 -> usual (most common) 50k, finest recurring 25k
     assert (row["test_every"], row["test_every_finest"]) == (50_000, 25_000)
     assert "| A-TRPO | 1 | 25,000 to 50,000 | 25,000 (1 of 1) |" in compare.reach_markdown([row])
     even = compare.Curves(

@@ -578,7 +578,7 @@ def reach_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
             got = sum(v is not None for v in per.values())
             cells.append(f"{', '.join(vals)} ({got} of {len(per)})")
         expert = f"{r['expert_steps']:,}" if r["expert_steps"] else "none"
-        finest, usual = r.get("test_every_finest", r["test_every"]), r["test_every"]
+        finest, usual = r["test_every_finest"], r["test_every"]
         every = f"{usual:,}" if finest == usual else f"{finest:,} to {usual:,}"
         lines.append(
             [r["task"], r["method"], len(r["seeds"]), every, *cells, expert] + [f"`{r['folder']}`"]
@@ -691,7 +691,8 @@ def plot_comparison(task: str, methods: Mapping[str, Curves], path: Path) -> Pat
         for label, c in methods.items():
             colour = None
             for n, (seeds, steps) in enumerate(_segments(c)):
-                ys = np.array([[c.normalised_curve(s)[t] for t in steps] for s in seeds])
+                curves = [c.normalised_curve(s) for s in seeds]
+                ys = np.array([[curve[t] for t in steps] for curve in curves])
                 x = np.asarray(steps, dtype=float) + (c.x_offset if shifted else 0)
                 mean = ys.mean(0)
                 std = ys.std(0, ddof=1) if len(ys) > 1 else np.zeros_like(mean)

@@ -104,7 +104,7 @@ pendulum-delays-asac|pendulum-delays-msac)  # A-SAC / M-SAC in the delay sweep (
     # ~20k on Pendulum; M-SAC gets the same fixed budget), parallel trials unless RUNNER=sequential
     method=${what#pendulum-delays-}; method=${method:0:1}-sac
     out=$what
-    [ "${RUNNER:-ray}" = sequential ] || runner=(--runner ray --num-cpus "${CPUS:-2}")
+    runner=(--runner ray --num-cpus "${CPUS:-2}")  # RUNNER=sequential overrides (below)
     args=(--envs Pendulum-v1 --delays ${DELAYS:-0 2 10 15} --methods "$method" --seeds ${SEEDS:-0 1 2}
           --baseline-steps "${STEPS:-20000}" --baseline-eval-every 5000
           --baseline-checkpoint-every 5000) ;;
@@ -121,7 +121,7 @@ sac)  # METHOD=m-sac|a-sac (SB3 defaults, one thread) on ENV for STEPS, one fold
 *) echo "unknown run $what" >&2; exit 2 ;;
 esac
 # RUNNER=ray|sequential overrides a case's runner: RUNNER=ray runs CPUS (default 2) trials at
-# once on a local Ray instance (issue 21's Reacher TRPO to 1M: six trials, two at a time)
+# once on a local Ray instance (issue 21's TRPO and DIDA to 1M: two trials at a time)
 case "${RUNNER:-}" in
 ray) runner=(--runner ray --num-cpus "${CPUS:-2}") ;;
 sequential) runner=(--runner sequential) ;;
